@@ -1,0 +1,403 @@
+"""Compiled F-16 dynamics: atmosphere, engine, aerodynamic build-up, 6-DOF equations, RK4.
+
+All equations are Stevens & Lewis, *Aircraft Control and Simulation*, 2nd ed., Appendix A
+(subroutines ADC, TGEAR, PDOT, RTAU, THRUST, DAMP, CX..DNDR, F) and Sec. 2.5-2.6 (flat-Earth
+body-axis equations with engine angular momentum). Numbers come from :mod:`.data`.
+
+Why compiled: the per-aircraft work is a few hundred scalar operations and thirteen table
+lookups. As numpy array expressions each of those costs a ufunc dispatch (about a microsecond),
+so one aircraft costs about a millisecond per RK4 step — 60x slower than JSBSim's f16. The
+kernels below run the scalar model per aircraft inside a compiled loop (``prange`` over the batch
+for large batches), which is what makes a single aircraft faster than JSBSim and a batch of
+1,024 exceed a million RK4 steps per second on two cores (``benchmarks/bench_sim.py``).
+
+State ``x`` (13): vt ft/s, alpha rad, beta rad, phi, theta, psi rad, p, q, r rad/s,
+pn, pe ft, h ft, pow percent. Controls ``u`` (4): throttle 0..1, elevator, aileron, rudder deg.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from pilotclone.aircraft.f16 import data as d
+from pilotclone.aircraft.lookup import cell, lerp1, lerp1_at, lerp2, lerp2_at
+
+_RAD2DEG = 180.0 / math.pi
+_ALPHA0 = d.ALPHA_DEG[0]
+_DALPHA = d.ALPHA_DEG[1] - d.ALPHA_DEG[0]
+_ELE0 = d.ELEVATOR_DEG[0]
+_DELE = d.ELEVATOR_DEG[1] - d.ELEVATOR_DEG[0]
+_BETAABS0 = d.BETA_ABS_DEG[0]
+_DBETAABS = d.BETA_ABS_DEG[1] - d.BETA_ABS_DEG[0]
+_BETA0 = d.BETA_DEG[0]
+_DBETA = d.BETA_DEG[1] - d.BETA_DEG[0]
+_MACH0 = d.ENGINE_MACH[0]
+_DMACH = d.ENGINE_MACH[1] - d.ENGINE_MACH[0]
+_ALT0 = d.ENGINE_ALT_FT[0]
+_DALT = d.ENGINE_ALT_FT[1] - d.ENGINE_ALT_FT[0]
+
+_DAMP = np.ascontiguousarray(d.DAMP)
+_CX = np.ascontiguousarray(d.CX)
+_CZ = np.ascontiguousarray(d.CZ)
+_CM = np.ascontiguousarray(d.CM)
+_CL = np.ascontiguousarray(d.CL)
+_CN = np.ascontiguousarray(d.CN)
+_DLDA = np.ascontiguousarray(d.DLDA)
+_DLDR = np.ascontiguousarray(d.DLDR)
+_DNDA = np.ascontiguousarray(d.DNDA)
+_DNDR = np.ascontiguousarray(d.DNDR)
+_TIDL = np.ascontiguousarray(d.THRUST_IDLE)
+_TMIL = np.ascontiguousarray(d.THRUST_MIL)
+_TMAX = np.ascontiguousarray(d.THRUST_MAX)
+
+_MASS = d.MASS_SLUG
+_G = d.G_FPS2
+_JXX, _JYY, _JZZ, _JXZ = d.JXX, d.JYY, d.JZZ, d.JXZ
+# Inertia combinations of Stevens & Lewis eq. (1.4-..) / subroutine F
+_XPQ = _JXZ * (_JXX - _JYY + _JZZ)
+_GAM = _JXX * _JZZ - _JXZ * _JXZ
+_XQR = _JZZ * (_JZZ - _JYY) + _JXZ * _JXZ
+_ZPQ = (_JXX - _JYY) * _JXX + _JXZ * _JXZ
+_YPR = _JZZ - _JXX
+
+
+@njit(cache=True, error_model="numpy")
+def atmosphere(vt: float, h: float) -> tuple[float, float]:
+    """Mach number and dynamic pressure (lbf/ft^2) at true airspeed ``vt`` ft/s, altitude ``h`` ft.
+
+    Stevens & Lewis subroutine ADC: rho = 2.377e-3 (1 - 0.703e-5 h)^4.14, T = 519 (1 - 0.703e-5 h)
+    deg R below 35,000 ft and 390 deg R above.
+    """
+    tfac = 1.0 - d.TEMP_LAPSE_PER_FT * h
+    temp = d.T0_RANKINE * tfac if h < d.TROPOPAUSE_FT else d.T_STRATOSPHERE_RANKINE
+    rho = d.RHO0_SLUGFT3 * tfac**d.DENSITY_EXPONENT
+    mach = vt / math.sqrt(d.GAMMA_AIR * d.R_AIR * temp)
+    return mach, 0.5 * rho * vt * vt
+
+
+@njit(cache=True, error_model="numpy")
+def tgear(throttle: float) -> float:
+    """Commanded power (percent) for a throttle setting 0..1 (function TGEAR)."""
+    if throttle <= d.TGEAR_BREAK:
+        return d.TGEAR_LOW_SLOPE * throttle
+    return d.TGEAR_HIGH_SLOPE * throttle - d.TGEAR_HIGH_OFFSET
+
+
+@njit(cache=True, error_model="numpy")
+def _rtau(dp: float) -> float:
+    """Reciprocal engine time constant, 1/s (function RTAU)."""
+    if dp <= 25.0:
+        return 1.0
+    if dp >= 50.0:
+        return 0.1
+    return 1.9 - 0.036 * dp
+
+
+@njit(cache=True, error_model="numpy")
+def power_rate(power: float, cpow: float) -> float:
+    """Rate of change of engine power, percent/s (function PDOT)."""
+    if cpow >= d.POWER_MIL:
+        if power >= d.POWER_MIL:
+            target, rt = cpow, d.POWER_AFTERBURNER_RATE
+        else:
+            target = 60.0
+            rt = _rtau(target - power)
+    else:
+        if power >= d.POWER_MIL:
+            target, rt = 40.0, d.POWER_AFTERBURNER_RATE
+        else:
+            target = cpow
+            rt = _rtau(target - power)
+    return rt * (target - power)
+
+
+@njit(cache=True, error_model="numpy")
+def thrust(power: float, h: float, mach: float) -> float:
+    """Engine thrust, lbf, from power (percent), altitude ft and Mach (function THRUST)."""
+    tmil = lerp2(_TMIL, mach, _MACH0, _DMACH, h, _ALT0, _DALT)
+    if power < d.POWER_MIL:
+        tidl = lerp2(_TIDL, mach, _MACH0, _DMACH, h, _ALT0, _DALT)
+        return tidl + (tmil - tidl) * power * 0.02
+    tmax = lerp2(_TMAX, mach, _MACH0, _DMACH, h, _ALT0, _DALT)
+    return tmil + (tmax - tmil) * (power - d.POWER_MIL) * 0.02
+
+
+@njit(cache=True, error_model="numpy")
+def aero_coefficients(
+    vt: float,
+    alpha: float,
+    beta: float,
+    p: float,
+    q: float,
+    r: float,
+    el: float,
+    ail: float,
+    rdr: float,
+    xcg: float,
+) -> tuple[float, float, float, float, float, float]:
+    """Total body-axis coefficients (CX, CY, CZ, Cl, Cm, Cn) — subroutine F's build-up."""
+    a = alpha * _RAD2DEG
+    b = beta * _RAD2DEG
+    babs = abs(b)
+    sgn = 1.0 if b >= 0.0 else -1.0
+    if a != a or b != b or el != el:
+        nan = math.nan
+        return nan, nan, nan, nan, nan, nan
+    # each argument's table interval, found once and shared by the tables that use it
+    ia, fa = cell(a, _ALPHA0, _DALPHA, _CZ.shape[0])
+    ie, fe = cell(el, _ELE0, _DELE, _CX.shape[0])
+    ib, fb = cell(b, _BETA0, _DBETA, _DLDA.shape[0])
+    ibb, fbb = cell(babs, _BETAABS0, _DBETAABS, _CL.shape[0])
+    cxt = lerp2_at(_CX, ie, fe, ia, fa)
+    cyt = (
+        d.CY_BETA_PER_DEG * b
+        + d.CY_AIL * (ail / d.AIL_NORM_DEG)
+        + d.CY_RUD * (rdr / d.RUD_NORM_DEG)
+    )
+    czt = lerp1_at(_CZ, ia, fa) * (1.0 - (b / d.CZ_BETA_RAD) ** 2)
+    czt += d.CZ_ELEVATOR * (el / d.ELE_NORM_DEG)
+    dail = ail / d.AIL_NORM_DEG
+    drdr = rdr / d.RUD_NORM_DEG
+    clt = (
+        sgn * lerp2_at(_CL, ibb, fbb, ia, fa)
+        + lerp2_at(_DLDA, ib, fb, ia, fa) * dail
+        + lerp2_at(_DLDR, ib, fb, ia, fa) * drdr
+    )
+    cmt = lerp2_at(_CM, ie, fe, ia, fa)
+    cnt = (
+        sgn * lerp2_at(_CN, ibb, fbb, ia, fa)
+        + lerp2_at(_DNDA, ib, fb, ia, fa) * dail
+        + lerp2_at(_DNDR, ib, fb, ia, fa) * drdr
+    )
+    # damping derivatives (function DAMP)
+    tvt = 0.5 / vt
+    b2v = d.B_FT * tvt
+    cq = d.CBAR_FT * q * tvt
+    cxq = lerp1_at(_DAMP[0], ia, fa)
+    cyr = lerp1_at(_DAMP[1], ia, fa)
+    cyp = lerp1_at(_DAMP[2], ia, fa)
+    czq = lerp1_at(_DAMP[3], ia, fa)
+    clr = lerp1_at(_DAMP[4], ia, fa)
+    clp = lerp1_at(_DAMP[5], ia, fa)
+    cmq = lerp1_at(_DAMP[6], ia, fa)
+    cnr = lerp1_at(_DAMP[7], ia, fa)
+    cnp = lerp1_at(_DAMP[8], ia, fa)
+    cxt += cq * cxq
+    cyt += b2v * (cyr * r + cyp * p)
+    czt += cq * czq
+    clt += b2v * (clr * r + clp * p)
+    cmt += cq * cmq + czt * (d.XCG_REF - xcg)
+    cnt += b2v * (cnr * r + cnp * p) - cyt * (d.XCG_REF - xcg) * d.CBAR_FT / d.B_FT
+    return cxt, cyt, czt, clt, cmt, cnt
+
+
+@njit(cache=True, error_model="numpy")
+def rigid_body(
+    x: np.ndarray,
+    fx: float,
+    fy: float,
+    fz: float,
+    roll: float,
+    pitch: float,
+    yaw: float,
+    heng: float,
+    out: np.ndarray,
+) -> None:
+    """Flat-Earth 6-DOF equations (Stevens & Lewis Sec. 2.5, subroutine F) into ``out[0:12]``.
+
+    ``fx, fy, fz`` are body-axis forces in lbf excluding gravity; ``roll, pitch, yaw`` body
+    moments in ft lbf; ``heng`` engine angular momentum along body x, slug ft^2/s.
+    """
+    vt, alpha, beta = x[0], x[1], x[2]
+    phi, theta, psi = x[3], x[4], x[5]
+    p, q, r = x[6], x[7], x[8]
+    cbta = math.cos(beta)
+    u = vt * math.cos(alpha) * cbta
+    v = vt * math.sin(beta)
+    w = vt * math.sin(alpha) * cbta
+    sth, cth = math.sin(theta), math.cos(theta)
+    sph, cph = math.sin(phi), math.cos(phi)
+    spsi, cpsi = math.sin(psi), math.cos(psi)
+    udot = r * v - q * w - _G * sth + fx / _MASS
+    vdot = p * w - r * u + _G * cth * sph + fy / _MASS
+    wdot = q * u - p * v + _G * cth * cph + fz / _MASS
+    dum = u * u + w * w
+    vtdot = (u * udot + v * vdot + w * wdot) / vt
+    out[0] = vtdot
+    out[1] = (u * wdot - w * udot) / dum
+    out[2] = (vt * vdot - v * vtdot) * cbta / dum
+    # kinematics
+    qsph = q * sph
+    out[3] = p + (sth / cth) * (qsph + r * cph)
+    out[4] = q * cph - r * sph
+    out[5] = (qsph + r * cph) / cth
+    # moments
+    qhx = q * heng
+    out[6] = (_XPQ * p * q - _XQR * q * r + _JZZ * roll + _JXZ * (yaw + qhx)) / _GAM
+    out[7] = (_YPR * p * r - _JXZ * (p * p - r * r) + pitch - r * heng) / _JYY
+    out[8] = (_ZPQ * p * q - _XPQ * q * r + _JXZ * roll + _JXX * (yaw + qhx)) / _GAM
+    # navigation
+    t1 = sph * cpsi
+    t2 = cph * sth
+    t3 = sph * spsi
+    s1 = cth * cpsi
+    s2 = cth * spsi
+    s3 = t1 * sth - cph * spsi
+    s4 = t3 * sth + cph * cpsi
+    s5 = sph * cth
+    s6 = t2 * cpsi + t3
+    s7 = t2 * spsi - t1
+    s8 = cph * cth
+    out[9] = u * s1 + v * s3 + w * s6
+    out[10] = u * s2 + v * s4 + w * s7
+    out[11] = u * sth - v * s5 - w * s8
+
+
+@njit(cache=True, error_model="numpy")
+def xdot(x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray) -> float:
+    """State derivative of one aircraft into ``out`` (13); returns the normal load factor (g).
+
+    The load factor is ``-Z_aero / W`` (body z force of aerodynamics, +1 in level flight),
+    a by-product the rate controller and the datasets use.
+    """
+    vt, h, pw = x[0], x[11], x[12]
+    mach, qbar = atmosphere(vt, h)
+    out[12] = power_rate(pw, tgear(u[0]))
+    t = thrust(pw, h, mach)
+    cx, cy, cz, cl, cm, cn = aero_coefficients(
+        vt, x[1], x[2], x[6], x[7], x[8], u[1], u[2], u[3], xcg
+    )
+    qs = qbar * d.S_FT2
+    rigid_body(
+        x, qs * cx + t, qs * cy, qs * cz, qs * d.B_FT * cl, qs * d.CBAR_FT * cm, qs * d.B_FT * cn,
+        d.HENG, out,
+    )  # fmt: skip
+    return -qs * cz / d.WEIGHT_LB
+
+
+@njit(cache=True, error_model="numpy")
+def load_factor(x: np.ndarray, u: np.ndarray, xcg: float) -> float:
+    """Normal load factor (g) of one aircraft, the same value :func:`xdot` returns, computed
+    from CZ alone (used after each RK4 step instead of a fifth full derivative evaluation)."""
+    _, qbar = atmosphere(x[0], x[11])
+    a = x[1] * _RAD2DEG
+    cz = lerp1(_CZ, a, _ALPHA0, _DALPHA) * (1.0 - (x[2] * _RAD2DEG / d.CZ_BETA_RAD) ** 2)
+    cz += d.CZ_ELEVATOR * (u[1] / d.ELE_NORM_DEG)
+    cz += d.CBAR_FT * x[7] * (0.5 / x[0]) * lerp1(_DAMP[3], a, _ALPHA0, _DALPHA)
+    return -qbar * d.S_FT2 * cz / d.WEIGHT_LB
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def xdot_batch(x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray, nz: np.ndarray) -> None:
+    """Batched :func:`xdot`: ``x`` (B, 13), ``u`` (B, 4) into ``out`` (B, 13), ``nz`` (B,)."""
+    for i in prange(x.shape[0]):
+        nz[i] = xdot(x[i], u[i], xcg, out[i])
+
+
+# --- actuators and RK4 ---------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@njit(cache=True, error_model="numpy")
+def _actuator_rates(
+    pos: np.ndarray, cmd: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate: np.ndarray,
+    inv_tau: float, out: np.ndarray,
+) -> None:  # fmt: skip
+    """Surface rates (deg/s) of the three rate-limited first-order lags (indices 1..3)."""
+    for j in range(1, 4):
+        target = _clip(cmd[j], lo[j], hi[j])
+        out[j] = _clip((target - pos[j]) * inv_tau, -rate[j], rate[j])
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_one(
+    x: np.ndarray,
+    act: np.ndarray,
+    cmd: np.ndarray,
+    dt: float,
+    xcg: float,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    rate: np.ndarray,
+    inv_tau: float,
+    x_out: np.ndarray,
+    act_out: np.ndarray,
+    k: np.ndarray,
+    ka: np.ndarray,
+    xs: np.ndarray,
+    us: np.ndarray,
+) -> float:
+    """One fixed-step RK4 step of airframe plus actuators; returns the end load factor (g).
+
+    The augmented state is the 13 airframe states and the three surface positions; throttle has
+    no servo (the engine's power lag is its dynamics) and is clipped to its limits. Positions
+    are clipped to their limits after the step (the lag toward a clipped command cannot leave
+    them, the clip only removes round-off). ``k`` (4, 13), ``ka`` (4, 4), ``xs`` (13,), ``us``
+    (4,) are scratch space, passed in so the batch loop allocates once per call.
+    """
+    n = 13
+    ka[:, 0] = 0.0
+    thr = _clip(cmd[0], lo[0], hi[0])
+    c = (0.0, 0.5, 0.5, 1.0)
+    for s in range(4):
+        if s == 0:
+            for j in range(n):
+                xs[j] = x[j]
+            for j in range(1, 4):
+                us[j] = act[j]
+        else:
+            h = c[s] * dt
+            for j in range(n):
+                xs[j] = x[j] + h * k[s - 1, j]
+            for j in range(1, 4):
+                us[j] = act[j] + h * ka[s - 1, j]
+        us[0] = thr
+        xdot(xs, us, xcg, k[s])
+        _actuator_rates(us, cmd, lo, hi, rate, inv_tau, ka[s])
+    w = dt / 6.0
+    for j in range(n):
+        x_out[j] = x[j] + w * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+    act_out[0] = thr
+    for j in range(1, 4):
+        act_out[j] = _clip(
+            act[j] + w * (ka[0, j] + 2.0 * ka[1, j] + 2.0 * ka[2, j] + ka[3, j]), lo[j], hi[j]
+        )
+    return load_factor(x_out, act_out, xcg)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_batch_serial(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_out, nz):
+    """:func:`rk4_one` over a batch in one thread (small batches: no thread start-up cost)."""
+    b = x.shape[0]
+    k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 4)), np.empty((b, 13)), np.empty((b, 4))
+    for i in range(b):
+        nz[i] = rk4_one(
+            x[i], act[i], cmd[i], dt, xcg, lo, hi, rate, inv_tau, x_out[i], act_out[i],
+            k[i], ka[i], xs[i], us[i],
+        )  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rk4_batch_parallel(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_out, nz):
+    """:func:`rk4_one` over a batch, aircraft split across threads."""
+    b = x.shape[0]
+    k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 4)), np.empty((b, 13)), np.empty((b, 4))
+    for i in prange(b):
+        nz[i] = rk4_one(
+            x[i], act[i], cmd[i], dt, xcg, lo, hi, rate, inv_tau, x_out[i], act_out[i],
+            k[i], ka[i], xs[i], us[i],
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def atmosphere_batch(vt: np.ndarray, h: np.ndarray, mach: np.ndarray, qbar: np.ndarray) -> None:
+    """:func:`atmosphere` over 1-D arrays."""
+    for i in range(vt.shape[0]):
+        mach[i], qbar[i] = atmosphere(vt[i], h[i])

@@ -1,0 +1,129 @@
+"""Parquet files of flown trajectories, one row per sample, written atomically.
+
+Columns carry their units in the name; the file metadata holds the schema version, the units
+and the run's metadata as JSON, so that pandas/polars read the file without this package.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pilotclone.errors import PilotcloneError
+from pilotclone.sim.trajectory import Trajectory
+
+SCHEMA_VERSION = 1
+
+# (column, state index or None, transform) in file order
+_STATE_COLUMNS = (
+    ("vt_fps", 0), ("alpha_rad", 1), ("beta_rad", 2), ("phi_rad", 3), ("theta_rad", 4),
+    ("psi_rad", 5), ("p_rps", 6), ("q_rps", 7), ("r_rps", 8), ("pn_ft", 9), ("pe_ft", 10),
+)  # fmt: skip
+_CONTROL_COLUMNS = ("throttle", "elevator_deg", "aileron_deg", "rudder_deg")
+
+
+class DatasetFileError(PilotcloneError, ValueError):
+    """A dataset file that is missing, truncated, or of another schema."""
+
+
+def trajectory_table(traj: Trajectory, *, run_ids: list[int] | None = None) -> pa.Table:
+    """The trajectory as an Arrow table, one row per (run, sample)."""
+    b, n = traj.batch_size, traj.n_samples
+    ids = np.asarray(run_ids if run_ids is not None else np.arange(b), dtype=np.int32)
+    if ids.shape != (b,):
+        raise ValueError(f"run_ids must have {b} entries, got {ids.shape}")
+    cols: dict[str, Any] = {
+        "run_id": np.repeat(ids, n),
+        "time_s": np.tile(traj.time_s, b),
+    }
+    s = traj.states.reshape(b * n, -1)
+    for name, j in _STATE_COLUMNS:
+        cols[name] = s[:, j]
+    cols["pd_ft"] = -s[:, 11]
+    cols["h_ft"] = s[:, 11]
+    cols["power_pct"] = s[:, 12]
+    cols["an_g"] = traj.load_factor.reshape(-1)
+    u = traj.controls.reshape(b * n, -1)
+    c = traj.commands.reshape(b * n, -1)
+    for j, name in enumerate(_CONTROL_COLUMNS):
+        cols[name] = u[:, j]
+    for j, name in enumerate(_CONTROL_COLUMNS):
+        cols[f"cmd_{name}"] = c[:, j]
+    ref = traj.reference_rates.reshape(b * n, -1)
+    for j, name in enumerate(("p_ref_rps", "q_ref_rps", "r_ref_rps")):
+        cols[name] = ref[:, j]
+    lab = traj.expert_label.reshape(b * n, -1)
+    for j, name in enumerate(_CONTROL_COLUMNS):
+        cols[f"expert_{name}"] = lab[:, j]
+    names = np.array(traj.pilot_names, dtype=object)
+    cols["pilot"] = pa.array(names[traj.pilot.reshape(-1)].tolist(), type=pa.string())
+    trims = traj.meta.get("trim_points")
+    if trims:
+        cols["trim_speed_fps"] = np.repeat([tp["speed_fps"] for tp in trims], n)
+        cols["trim_altitude_ft"] = np.repeat([tp["altitude_ft"] for tp in trims], n)
+    return pa.table(cols)
+
+
+def write_table_atomic(table: pa.Table, path: str | Path, meta: dict[str, Any]) -> Path:
+    """Write ``table`` to ``path`` via a temporary file in the same folder and a rename, so a
+    crash never leaves a partial file under the final name."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    md = dict(table.schema.metadata or {})
+    md[b"pilotclone"] = json.dumps(
+        {"schema_version": SCHEMA_VERSION, **meta}, default=_json_default
+    ).encode()
+    table = table.replace_schema_metadata(md)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_trajectory(traj: Trajectory, path: str | Path) -> Path:
+    """Write a trajectory as Parquet (atomically), its metadata in the file."""
+    units = {
+        "time_s": "s", "vt_fps": "ft/s", "an_g": "g", "power_pct": "percent", "throttle": "0..1",
+    }  # fmt: skip
+    return write_table_atomic(trajectory_table(traj), path, {"meta": traj.meta, "units": units})
+
+
+def read_trajectory_table(path: str | Path) -> tuple[pa.Table, dict[str, Any]]:
+    """Read a file written by :func:`write_trajectory`: the table and its metadata."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetFileError(f"{path}: no such file")
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as e:
+        raise DatasetFileError(f"{path}: not a readable Parquet file ({e})") from None
+    raw = (table.schema.metadata or {}).get(b"pilotclone")
+    if raw is None:
+        raise DatasetFileError(f"{path}: no pilotclone metadata; not written by pilotclone")
+    meta = json.loads(raw)
+    if meta.get("schema_version") != SCHEMA_VERSION:
+        raise DatasetFileError(
+            f"{path}: schema version {meta.get('schema_version')}, this pilotclone reads "
+            f"version {SCHEMA_VERSION}"
+        )
+    return table, meta
+
+
+def _json_default(o: object) -> object:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")

@@ -1,0 +1,32 @@
+"""Exceptions shared by every layer.
+
+Each error subclasses :class:`PilotcloneError` and the builtin that fits, so callers can catch
+either. Messages say what was wrong and what would have been valid.
+"""
+
+from __future__ import annotations
+
+
+class PilotcloneError(Exception):
+    """Base class of every error raised by pilotclone."""
+
+
+class UnknownNameError(PilotcloneError, KeyError):
+    """A name (aircraft, maneuver, mode, surface, grid...) that is not registered."""
+
+    def __init__(self, kind: str, name: str, valid: list[str] | tuple[str, ...]) -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = tuple(valid)
+        super().__init__(f"unknown {kind} {name!r}; valid: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:  # KeyError would quote the whole message otherwise
+        return str(self.args[0])
+
+
+class TrimError(PilotcloneError, ValueError):
+    """A trim request outside the model's data range, or a trim that did not converge."""
+
+
+class SimulationDivergedError(PilotcloneError, FloatingPointError):
+    """A simulation produced non-finite states."""

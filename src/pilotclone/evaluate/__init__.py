@@ -1,0 +1,1 @@
+"""Evaluation layer: metrics, figures, reports."""

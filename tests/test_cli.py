@@ -1,0 +1,62 @@
+"""A tiny end-to-end run of the command line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from pilotclone.cli import app
+
+runner = CliRunner()
+
+
+def test_trim_json_has_the_published_trim() -> None:
+    r = runner.invoke(app, ["trim", "--aircraft", "f16", "--speed", "502", "--altitude", "0",
+                            "--xcg", "0.35", "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    for key in ("throttle", "elevator_deg", "aileron_deg", "rudder_deg", "alpha_rad", "beta_rad",
+                "residual"):  # fmt: skip
+        assert key in d
+    assert d["throttle"] == pytest.approx(0.1385, abs=5e-5)
+    assert d["alpha_rad"] == pytest.approx(0.03691, abs=5e-6)
+
+
+@pytest.mark.parametrize(
+    ("args", "msg"),
+    [
+        (["--aircraft", "f99"], "unknown aircraft 'f99'; valid: f16"),
+        (["--altitude", "60000"], "outside the engine data range 0..50000 ft"),
+        (["--speed", "1500", "--altitude", "1000"], "outside the data range 0..1"),
+    ],
+)
+def test_trim_bad_input(args: list[str], msg: str) -> None:
+    r = runner.invoke(app, ["trim", *args])
+    assert r.exit_code == 2
+    assert msg in r.output
+
+
+def test_simulate_writes_parquet_and_figure(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path), "--speeds", "600,700",
+                            "--altitudes", "15000", "--input", "doublet", "--surface", "aileron",
+                            "--duration", "3"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    df = pd.read_parquet(tmp_path / "trajectory.parquet")
+    assert df["run_id"].nunique() == 2 and len(df) == 2 * 301
+    assert df["aileron_deg"].abs().max() > 1.0
+    assert (tmp_path / "states_controls.png").stat().st_size > 10_000
+
+
+def test_simulate_bad_range_and_csv(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path), "--speeds", "900:600:50"])
+    assert r.exit_code == 2 and "start:stop:step" in r.output
+    f = tmp_path / "c.csv"
+    f.write_text("time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n0,0.3,nope,0,0\n")
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "o"), "--input", "csv",
+                            "--commands", str(f)])  # fmt: skip
+    assert r.exit_code == 2 and "line 2, column elevator_deg" in r.output
+    assert not (tmp_path / "o" / "trajectory.parquet").exists()
