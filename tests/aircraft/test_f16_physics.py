@@ -218,3 +218,27 @@ def test_step_before_reset_and_divergence_are_reported() -> None:
     with pytest.raises(SimulationDivergedError, match=r"batch rows \[1\]"):
         ac.step(cmd, 0.01)
     np.testing.assert_array_equal(ac.state, before)  # nothing of the last good state lost
+
+
+def test_euler_quaternion_round_trip(rng: np.random.Generator) -> None:
+    for _ in range(200):
+        phi, th, psi = rng.uniform(-3.1, 3.1), rng.uniform(-1.5, 1.5), rng.uniform(-3.1, 3.1)
+        got = k.quaternion_to_euler(*k.euler_to_quaternion(phi, th, psi))
+        np.testing.assert_allclose(got, (phi, th, psi), atol=1e-12)
+
+
+def test_step_pulls_through_vertical_without_euler_singularity() -> None:
+    # nose-down pitch through theta = -90 deg (as in a Split-S): the quaternion attitude keeps
+    # the step regular; the Euler angles flip (phi, psi by 180 deg) instead of blowing up
+    ac = F16()
+    x0 = np.array(
+        [[700.0, 0.05, 0.0, 0.0, np.radians(-85.0), 0.0, 0.0, -0.4, 0.0, 0, 0, 15000, 50]]
+    )
+    ac.reset(x0, np.array([[0.5, 0.0, 0.0, 0.0]]))
+    thetas = []
+    for _ in range(100):
+        x = ac.step(np.array([[0.5, 0.0, 0.0, 0.0]]), 0.01)
+        thetas.append(x[0, 4])
+    assert np.isfinite(x).all()
+    assert min(thetas) > -np.pi / 2 - 1e-9
+    assert abs(abs(x[0, 3]) - np.pi) < 0.2 and abs(abs(x[0, 5]) - np.pi) < 0.2  # flipped

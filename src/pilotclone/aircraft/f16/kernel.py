@@ -317,6 +317,32 @@ def _actuator_rates(
 
 
 @njit(cache=True, error_model="numpy")
+def euler_to_quaternion(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """Body-to-NED attitude quaternion (scalar first) of 3-2-1 Euler angles."""
+    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return (
+        cf * ct * cp + sf * st * sp,
+        sf * ct * cp - cf * st * sp,
+        cf * st * cp + sf * ct * sp,
+        cf * ct * sp - sf * st * cp,
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def quaternion_to_euler(q0: float, q1: float, q2: float, q3: float) -> tuple[float, float, float]:
+    """3-2-1 Euler angles (phi, psi in (-pi, pi], theta in [-pi/2, pi/2]) of a quaternion."""
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+    phi = math.atan2(2.0 * (q0 * q1 + q2 * q3), 1.0 - 2.0 * (q1 * q1 + q2 * q2))
+    st = 2.0 * (q0 * q2 - q3 * q1)
+    theta = math.asin(-1.0 if st < -1.0 else (1.0 if st > 1.0 else st))
+    psi = math.atan2(2.0 * (q0 * q3 + q1 * q2), 1.0 - 2.0 * (q2 * q2 + q3 * q3))
+    return phi, theta, psi
+
+
+@njit(cache=True, error_model="numpy")
 def rk4_one(
     x: np.ndarray,
     act: np.ndarray,
@@ -336,15 +362,20 @@ def rk4_one(
 ) -> float:
     """One fixed-step RK4 step of airframe plus actuators; returns the end load factor (g).
 
-    The augmented state is the 13 airframe states and the three surface positions; throttle has
-    no servo (the engine's power lag is its dynamics) and is clipped to its limits. Positions
-    are clipped to their limits after the step (the lag toward a clipped command cannot leave
-    them, the clip only removes round-off). ``k`` (4, 13), ``ka`` (4, 4), ``xs`` (13,), ``us``
-    (4,) are scratch space, passed in so the batch loop allocates once per call.
+    The integrated state is the 13 airframe states with the attitude carried as a quaternion
+    (so the step is regular through theta = +-90 deg, which a Split-S pulls through; the Euler
+    rates of :func:`xdot` are singular there), plus the three surface positions. Euler angles
+    are recovered at every stage and at the end (phi and psi wrapped to (-pi, pi]). Throttle has
+    no servo (the engine's power lag is its dynamics) and is clipped to its limits. Surface
+    positions are clipped to their limits after the step (the lag toward a clipped command
+    cannot leave them; the clip only removes round-off). ``k`` (4, 13), ``ka`` (4, 8), ``xs``
+    (13,), ``us`` (8,) are scratch space, passed in so the batch loop allocates once per call;
+    ``ka[:, 4:]`` and ``us[4:]`` hold the quaternion's rates and stage value.
     """
     n = 13
     ka[:, 0] = 0.0
     thr = _clip(cmd[0], lo[0], hi[0])
+    a0, a1, a2, a3 = euler_to_quaternion(x[3], x[4], x[5])
     c = (0.0, 0.5, 0.5, 1.0)
     for s in range(4):
         if s == 0:
@@ -352,18 +383,34 @@ def rk4_one(
                 xs[j] = x[j]
             for j in range(1, 4):
                 us[j] = act[j]
+            us[4], us[5], us[6], us[7] = a0, a1, a2, a3
         else:
             h = c[s] * dt
             for j in range(n):
                 xs[j] = x[j] + h * k[s - 1, j]
             for j in range(1, 4):
                 us[j] = act[j] + h * ka[s - 1, j]
+            us[4] = a0 + h * ka[s - 1, 4]
+            us[5] = a1 + h * ka[s - 1, 5]
+            us[6] = a2 + h * ka[s - 1, 6]
+            us[7] = a3 + h * ka[s - 1, 7]
+            xs[3], xs[4], xs[5] = quaternion_to_euler(us[4], us[5], us[6], us[7])
         us[0] = thr
         xdot(xs, us, xcg, k[s])
         _actuator_rates(us, cmd, lo, hi, rate, inv_tau, ka[s])
+        p, q, r = xs[6], xs[7], xs[8]
+        ka[s, 4] = 0.5 * (-us[5] * p - us[6] * q - us[7] * r)
+        ka[s, 5] = 0.5 * (us[4] * p + us[6] * r - us[7] * q)
+        ka[s, 6] = 0.5 * (us[4] * q - us[5] * r + us[7] * p)
+        ka[s, 7] = 0.5 * (us[4] * r + us[5] * q - us[6] * p)
     w = dt / 6.0
     for j in range(n):
         x_out[j] = x[j] + w * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+    b0 = a0 + w * (ka[0, 4] + 2.0 * ka[1, 4] + 2.0 * ka[2, 4] + ka[3, 4])
+    b1 = a1 + w * (ka[0, 5] + 2.0 * ka[1, 5] + 2.0 * ka[2, 5] + ka[3, 5])
+    b2 = a2 + w * (ka[0, 6] + 2.0 * ka[1, 6] + 2.0 * ka[2, 6] + ka[3, 6])
+    b3 = a3 + w * (ka[0, 7] + 2.0 * ka[1, 7] + 2.0 * ka[2, 7] + ka[3, 7])
+    x_out[3], x_out[4], x_out[5] = quaternion_to_euler(b0, b1, b2, b3)
     act_out[0] = thr
     for j in range(1, 4):
         act_out[j] = _clip(
@@ -376,7 +423,7 @@ def rk4_one(
 def rk4_batch_serial(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_out, nz):
     """:func:`rk4_one` over a batch in one thread (small batches: no thread start-up cost)."""
     b = x.shape[0]
-    k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 4)), np.empty((b, 13)), np.empty((b, 4))
+    k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 8)), np.empty((b, 13)), np.empty((b, 8))
     for i in range(b):
         nz[i] = rk4_one(
             x[i], act[i], cmd[i], dt, xcg, lo, hi, rate, inv_tau, x_out[i], act_out[i],
@@ -388,7 +435,7 @@ def rk4_batch_serial(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_out
 def rk4_batch_parallel(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_out, nz):
     """:func:`rk4_one` over a batch, aircraft split across threads."""
     b = x.shape[0]
-    k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 4)), np.empty((b, 13)), np.empty((b, 4))
+    k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 8)), np.empty((b, 13)), np.empty((b, 8))
     for i in prange(b):
         nz[i] = rk4_one(
             x[i], act[i], cmd[i], dt, xcg, lo, hi, rate, inv_tau, x_out[i], act_out[i],
