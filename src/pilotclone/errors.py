@@ -29,4 +29,8 @@ class TrimError(PilotcloneError, ValueError):
 
 
 class SimulationDivergedError(PilotcloneError, FloatingPointError):
-    """A simulation produced non-finite states."""
+    """A simulation produced non-finite states; ``rows`` are the batch rows concerned."""
+
+    def __init__(self, message: str, rows: list[int] | None = None) -> None:
+        super().__init__(message)
+        self.rows = list(rows or [])

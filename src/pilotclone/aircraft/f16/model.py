@@ -173,7 +173,8 @@ class F16:
             if bad.size:
                 raise SimulationDivergedError(
                     f"F-16 simulation diverged: non-finite state in batch rows "
-                    f"{bad[:10].tolist()} (last finite states kept; check commands and dt={dt})"
+                    f"{bad[:10].tolist()} (last finite states kept; check commands and dt={dt})",
+                    rows=bad.tolist(),
                 )
         self._x, self._act = x_new, act_new
         v = x_new.view()

@@ -1,0 +1,57 @@
+"""The expert pilot: an NDI rate controller tracking a maneuver's reference rates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pilotclone.aircraft.base import Array, TrimPoint
+from pilotclone.control.ndi import NDIRateController
+from pilotclone.maneuvers.replay import Replay
+from pilotclone.maneuvers.split_s import SplitS
+
+
+class ExpertPilot:
+    """Pilot protocol over NDI + a maneuver (guided :class:`SplitS` or :class:`Replay`).
+
+    The speed loop holds each run's trim speed around its trim throttle.
+    """
+
+    name = "expert"
+
+    def __init__(self, controller: NDIRateController, maneuver: SplitS | Replay) -> None:
+        self.controller = controller
+        self.maneuver = maneuver
+        self._ref = np.zeros((0, 3))
+        self._speed = np.zeros(0)
+        self._thr = np.zeros(0)
+
+    def reset(self, trims: list[TrimPoint]) -> None:
+        x0 = np.stack([tp.state for tp in trims])
+        self.maneuver.reset(x0)
+        self._speed = x0[:, 0].copy()
+        self._thr = np.array([tp.controls[0] for tp in trims])
+        self._ref = np.zeros((x0.shape[0], 3))
+
+    def act(self, t: float, x: Array, u: Array) -> Array:
+        self._ref = self.maneuver.advance(t, x)
+        return self.controller.command(x, u, self._ref, self._speed, self._thr)
+
+    def label(self, t: float, x: Array, u: Array) -> Array:
+        """What the expert would command at these states (guided mode: from the attitude; the
+        maneuver's phase machine is advanced as for ``act``)."""
+        return self.act(t, x, u)
+
+    @property
+    def reference_rates(self) -> Array:
+        return self._controller_ref()
+
+    def _controller_ref(self) -> Array:
+        return self._ref
+
+    @property
+    def phase(self) -> np.ndarray:
+        return self.maneuver.phase
+
+    @property
+    def finished(self) -> np.ndarray:
+        return self.maneuver.finished

@@ -1,0 +1,94 @@
+"""Closed-loop rollout of any pilot on any aircraft over a batch of trim points."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pilotclone.aircraft.base import N_CONTROLS, N_STATES, Aircraft, TrimPoint
+from pilotclone.errors import SimulationDivergedError
+from pilotclone.sim.pilot import Pilot
+from pilotclone.sim.trajectory import Trajectory
+
+#: Samples per run and sample period of the demonstrations (thesis: 705 samples per run).
+N_SAMPLES = 705
+SAMPLE_DT_S = 0.04
+SUBSTEPS = 4
+
+
+def rollout(
+    aircraft: Aircraft,
+    pilot: Pilot,
+    trims: list[TrimPoint],
+    *,
+    n_samples: int = N_SAMPLES,
+    sample_dt_s: float = SAMPLE_DT_S,
+    substeps: int = SUBSTEPS,
+    maneuver: str = "",
+) -> Trajectory:
+    """Fly ``pilot`` from every trim point together for ``n_samples`` samples.
+
+    The pilot acts once per sample period (its command is held over ``substeps`` RK4 steps of
+    ``sample_dt_s / substeps``), so what is recorded is exactly what a learned pilot acting at
+    the sample rate would see and do. A run that diverges keeps its last finite samples and the
+    rest NaN; the others fly on.
+    """
+    if n_samples < 1 or substeps < 1 or sample_dt_s <= 0:
+        raise ValueError("n_samples and substeps must be >= 1 and sample_dt_s > 0")
+    dt = sample_dt_s / substeps
+    x0 = np.stack([tp.state for tp in trims])
+    u0 = np.stack([tp.controls for tp in trims])
+    b = x0.shape[0]
+    aircraft.reset(x0, u0)
+    pilot.reset(trims)
+    states = np.full((b, n_samples, N_STATES), np.nan)
+    cmds = np.full((b, n_samples, N_CONTROLS), np.nan)
+    applied = np.full((b, n_samples, N_CONTROLS), np.nan)
+    nz = np.full((b, n_samples), np.nan)
+    refs = np.full((b, n_samples, 3), np.nan)
+    phases = np.full((b, n_samples), -1, dtype=np.int8)
+    x = np.array(aircraft.state)
+    u = np.array(aircraft.controls)
+    alive = np.ones(b, dtype=bool)
+    for i in range(n_samples):
+        cmd = pilot.act(i * sample_dt_s, x, u)
+        states[alive, i], applied[alive, i] = x[alive], u[alive]
+        nz[alive, i] = aircraft.load_factor[alive]
+        cmds[alive, i], refs[alive, i] = cmd[alive], pilot.reference_rates[alive]
+        phases[alive, i] = pilot.phase[alive]
+        if i == n_samples - 1:
+            break
+        cmd = np.where(alive[:, None], cmd, u0)
+        try:
+            for _ in range(substeps):
+                x = np.array(aircraft.step(cmd, dt))
+        except SimulationDivergedError as e:
+            # the diverged runs end here (their samples stay NaN); the others restart from
+            # their last state, and the dead rows sit at their trim point from now on
+            alive[e.rows] = False
+            xs, us = np.array(aircraft.state), np.array(aircraft.controls)
+            xs[~alive], us[~alive] = x0[~alive], u0[~alive]
+            aircraft.reset(xs, us)
+            for _ in range(substeps):
+                x = np.array(aircraft.step(np.where(alive[:, None], cmd, u0), dt))
+        u = np.array(aircraft.controls)
+    return Trajectory(
+        time_s=np.arange(n_samples) * sample_dt_s,
+        states=states,
+        commands=cmds,
+        controls=applied,
+        load_factor=nz,
+        reference_rates=refs,
+        pilot=np.zeros((b, n_samples), dtype=np.int8),
+        expert_label=cmds if pilot.name == "expert" else np.full_like(cmds, np.nan),
+        pilot_names=(pilot.name,),
+        meta={
+            "aircraft": aircraft.name,
+            "maneuver": maneuver,
+            "trim_points": [tp.as_dict() for tp in trims],
+            "phase": phases.tolist(),
+            "finished": (pilot.finished & alive).tolist(),
+            "diverged": (~alive).tolist(),
+            "sample_dt_s": sample_dt_s,
+            "substeps": substeps,
+        },
+    )
