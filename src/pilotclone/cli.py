@@ -30,19 +30,12 @@ def _fail(err: Exception) -> None:
 
 
 def _floats(text: str, what: str) -> list[float]:
-    """``"600,650"`` or ``"600:900:50"`` (inclusive stop) as a list of floats."""
+    from pilotclone.sim.grids import parse_values
+
     try:
-        if ":" in text:
-            start, stop, step = (float(p) for p in text.split(":"))
-            if step <= 0 or stop < start:
-                raise ValueError
-            n = int(np.floor((stop - start) / step + 1e-9)) + 1
-            return [start + i * step for i in range(n)]
-        return [float(p) for p in text.split(",") if p.strip()]
-    except ValueError:
-        raise typer.BadParameter(
-            f"{what}: expected a comma list (600,650) or start:stop:step (600:900:50), got {text!r}"
-        ) from None
+        return parse_values(text, what).tolist()
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
 
 
 @app.command()

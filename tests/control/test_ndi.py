@@ -51,7 +51,11 @@ def test_commands_respect_limits_and_keep_direction_under_saturation() -> None:
     cmd = ctl.command(x, u, huge, x[:, 0], u[:, 0])
     lim = ac.control_limits
     assert np.all(cmd >= lim.low - 1e-12) and np.all(cmd <= lim.high + 1e-12)
-    assert np.any(np.isclose(np.abs(cmd[0, 1:]), lim.high[1:]))  # some surface at its limit
+    # no surface is commanded further than its rate limit carries it in one controller period
+    reach = lim.rate[1:] * ctl.config.command_period_s
+    travel = np.abs(cmd[0, 1:] - u[0, 1:])
+    assert np.all(travel <= reach + 1e-9)
+    assert np.any(np.isclose(travel, reach))  # the binding surface sits on the box
     # direction-preserving: the saturated change is parallel to the unconstrained one
     small = ctl.command(x, u, huge * 1e-3, x[:, 0], u[:, 0])
     d_sat, d_lin = cmd[0, 1:] - u[0, 1:], small[0, 1:] - u[0, 1:]

@@ -7,10 +7,10 @@ With the model's angular accelerations ``f(x, u)`` and the control effectiveness
 (forward finite differences on the model: one batched call of ``4 B`` evaluations), the surface
 change is ``du = G^-1 (w_dot_des - f(x, u))``.
 
-Limits: when ``u + du`` leaves the position limits, ``du`` is scaled down along its own
-direction until every surface fits (the three axes share saturation in proportion, so the
-commanded rotation keeps its axis and only its magnitude drops); rate limits are the
-actuators' (the command is applied through them). Protection: the pitch-rate reference is
+Limits: the admissible surface box is the position limits intersected with what each surface
+can travel at its rate limit in one controller period; when ``u + du`` leaves it, ``du`` is
+scaled down along its own direction until every surface fits (the three axes share saturation
+in proportion, so the commanded rotation keeps its axis and only its magnitude drops). Protection: the pitch-rate reference is
 capped so that the steady pull-up load factor ``n = cos(theta) cos(phi) + V q / g`` stays in
 ``n_min..n_max`` and pulled back when alpha leaves ``alpha_min..alpha_max`` (inside the
 aerodynamic data, -10..45 deg). Throttle holds a reference speed proportionally.
@@ -47,6 +47,9 @@ class NDIConfig:
     alpha_gain: float = 4.0
     throttle_gain_per_fps: float = 0.01
     fd_step_deg: float = 0.5
+    #: period (s) at which the controller is called; the surface command moves at most
+    #: rate limit x period per call, so commands stay within what the actuators can follow
+    command_period_s: float = 0.04
 
     def __post_init__(self) -> None:
         if len(self.bandwidth_rps) != 3 or min(self.bandwidth_rps) <= 0:
@@ -104,7 +107,9 @@ class NDIRateController:
         w_dot_des = np.asarray(cfg.bandwidth_rps) * (ref - x[:, 6:9])
         du = np.linalg.solve(g, (w_dot_des - f)[:, :, None])[:, :, 0]
         surf = u[:, 1:4]
-        lo, hi = self.limits.low[1:4], self.limits.high[1:4]
+        reach = self.limits.rate[1:4] * cfg.command_period_s
+        lo = np.maximum(self.limits.low[1:4], surf - reach)
+        hi = np.minimum(self.limits.high[1:4], surf + reach)
         target = surf + du
         # largest s in [0, 1] with lo <= surf + s du <= hi (direction-preserving saturation)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -58,3 +58,81 @@ def plot_states_and_controls(traj: Trajectory, path: str | Path, *, title: str =
     plt.close(fig)
     tmp.replace(path)
     return path
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def _runs(df: dict[str, np.ndarray], n_samples: int) -> dict[str, np.ndarray]:
+    """Columns reshaped to (runs, samples)."""
+    return {k: v.reshape(-1, n_samples) for k, v in df.items()}
+
+
+def plot_demos(demos_parquet: str | Path, out_dir: str | Path) -> list[Path]:
+    """The thesis' dataset figures from a demonstrations file: actuator commands over all trim
+    points (Fig. 3.2), angular rates over all trim points (Fig. 3.3), the Split-S commands at
+    15,000 ft / 750 ft/s or the nearest run (Fig. 3.4), and 3-D trajectories."""
+    import pyarrow.parquet as pq
+
+    out_dir = Path(out_dir)
+    cols = ["run_id", "time_s", "p_rps", "q_rps", "r_rps", "pn_ft", "pe_ft", "h_ft",
+            "cmd_throttle", "cmd_elevator_deg", "cmd_aileron_deg", "cmd_rudder_deg",
+            "trim_speed_fps", "trim_altitude_ft", "success"]  # fmt: skip
+    t = pq.read_table(demos_parquet, columns=cols)
+    raw = {c: t.column(c).to_numpy() for c in cols}
+    n = int(np.sum(raw["run_id"] == raw["run_id"][0]))
+    r = _runs(raw, n)
+    time = r["time_s"][0]
+    labels = ("throttle", "elevator (deg)", "aileron (deg)", "rudder (deg)")
+    keys = ("cmd_throttle", "cmd_elevator_deg", "cmd_aileron_deg", "cmd_rudder_deg")
+    paths = []
+
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+    for ax, k, lab in zip(axes, keys, labels):
+        ax.plot(time, r[k].T, lw=0.7)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"Actuator commands over {r['run_id'].shape[0]} trim points (thesis Fig. 3.2)")
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / "fig3_2_actuator_commands.png"))
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    for ax, k, lab in zip(axes, ("p_rps", "q_rps", "r_rps"), ("P", "Q", "R")):
+        ax.plot(time, np.degrees(r[k]).T, lw=0.7)
+        ax.set_ylabel(f"{lab} (deg/s)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"Angular rates over {r['run_id'].shape[0]} trim points (thesis Fig. 3.3)")
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / "fig3_3_angular_rates.png"))
+
+    sp, al = r["trim_speed_fps"][:, 0], r["trim_altitude_ft"][:, 0]
+    i = int(np.argmin(((sp - 750.0) / 300.0) ** 2 + ((al - 15000.0) / 10000.0) ** 2))
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    for ax, k, lab in zip(axes, keys, labels):
+        ax.plot(time, r[k][i], lw=1.2)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"Split-S commands at {al[i]:.0f} ft, {sp[i]:.0f} ft/s (thesis Fig. 3.4)")
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / "fig3_4_split_s_commands.png"))
+
+    fig = plt.figure(figsize=(10, 8))
+    ax3 = fig.add_subplot(projection="3d")
+    for j in range(sp.size):
+        style = "-" if bool(r["success"][j, 0]) else ":"
+        ax3.plot(r["pe_ft"][j], r["pn_ft"][j], r["h_ft"][j], style, lw=0.7)
+    ax3.set_xlabel("east (ft)")
+    ax3.set_ylabel("north (ft)")
+    ax3.set_zlabel("altitude (ft)")
+    ax3.set_title("Split-S trajectories (dotted: expert failed)")
+    paths.append(_save(fig, out_dir / "trajectories_3d.png"))
+    return paths

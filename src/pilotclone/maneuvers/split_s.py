@@ -15,6 +15,7 @@ import numpy as np
 
 from pilotclone.aircraft.base import Array
 
+G_FPS2 = 32.17
 PHASES = ("trim", "level", "pitch-yaw transition", "roll", "loop", "recovery")
 
 
@@ -42,9 +43,12 @@ class SplitS:
     k_attitude: float = 2.0
     k_gamma: float = 1.5
     recovery_s: float = 2.0
+    k_heading: float = 1.0
+    max_recovery_bank_rad: float = math.radians(30.0)
     phase: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
     _t_recovery: Array = field(default_factory=lambda: np.zeros(0))
     _dived: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    _psi0: Array = field(default_factory=lambda: np.zeros(0))
 
     name = "split-s"
 
@@ -53,6 +57,7 @@ class SplitS:
         self.phase = np.zeros(b, dtype=np.int8)
         self._t_recovery = np.full(b, np.inf)
         self._dived = np.zeros(b, dtype=bool)
+        self._psi0 = x0[:, 5].copy()
 
     @property
     def finished(self) -> np.ndarray:
@@ -87,9 +92,16 @@ class SplitS:
         m = ph == 4
         ref[m, 0] = self.k_attitude * wings[m]
         ref[m, 1] = self.pull_rate_rps
+        # recovery: level out and bank toward the reciprocal heading (coordinated turn)
         m = ph >= 5
-        ref[m, 0] = self.k_attitude * wings[m]
-        ref[m, 1] = self.k_gamma * (-gamma[m])
+        e_psi = np.angle(np.exp(1j * (self._psi0[m] + math.pi - x[m, 5])))
+        bank = np.clip(
+            self.k_heading * e_psi, -self.max_recovery_bank_rad, self.max_recovery_bank_rad
+        )
+        ref[m, 0] = self.k_attitude * np.angle(np.exp(1j * (bank - phi[m])))
+        turn = G_FPS2 * np.tan(phi[m]) / x[m, 0]  # heading rate of a level coordinated turn
+        ref[m, 1] = self.k_gamma * (-gamma[m]) + turn * np.sin(phi[m]) * np.cos(theta[m])
+        ref[m, 2] = turn * np.cos(phi[m]) * np.cos(theta[m])
         ref[ph == 0] = 0.0
         return ref
 

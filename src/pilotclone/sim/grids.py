@@ -1,0 +1,55 @@
+"""Envelope grids of trim points (speed ft/s x altitude ft)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pilotclone.errors import UnknownNameError
+
+_SPEEDS = np.arange(600.0, 900.0 + 1e-9, 50.0)  # thesis: 600..900 ft/s by 50
+GRIDS: dict[str, tuple[np.ndarray, np.ndarray]] = {
+    # 7 speeds x 8 altitudes evenly from 10,000 to 20,000 ft = 56 runs (the thesis' dataset)
+    "thesis56": (_SPEEDS, np.linspace(10000.0, 20000.0, 8)),
+    # altitude step 500 ft: 7 x 21 = 147 runs
+    "thesis147": (_SPEEDS, np.arange(10000.0, 20000.0 + 1e-9, 500.0)),
+}
+
+
+def grid_names() -> list[str]:
+    return list(GRIDS)
+
+
+def grid_axes(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Speeds and altitudes of a named grid."""
+    if name not in GRIDS:
+        raise UnknownNameError("grid", name, grid_names())
+    s, a = GRIDS[name]
+    return s.copy(), a.copy()
+
+
+def parse_values(text: str, what: str) -> np.ndarray:
+    """``"600,650"`` or ``"600:900:50"`` (stop inclusive) as floats; ``ValueError`` naming
+    ``what`` and the accepted forms otherwise."""
+    try:
+        if ":" in text:
+            start, stop, step = (float(p) for p in text.split(":"))
+            if step <= 0 or stop < start:
+                raise ValueError
+            n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            out = start + step * np.arange(n)
+        else:
+            out = np.array([float(p) for p in text.split(",") if p.strip()])
+        if out.size == 0 or not np.isfinite(out).all():
+            raise ValueError
+        return out
+    except ValueError:
+        raise ValueError(
+            f"{what}: expected a comma list (600,650) or start:stop:step with step > 0 "
+            f"(600:900:50), got {text!r}"
+        ) from None
+
+
+def grid_points(speeds: np.ndarray, altitudes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every (speed, altitude) pair, speed-major, as two flat arrays."""
+    s, a = np.meshgrid(speeds, altitudes, indexing="ij")
+    return s.ravel(), a.ravel()
