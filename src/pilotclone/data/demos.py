@@ -122,8 +122,11 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
         prof = (RateProfile.from_csv(spec.rates_csv) if spec.rates_csv
                 else RateProfile.default_split_s())  # fmt: skip
         man = Replay(prof)
-    traj = rollout(ac, ExpertPilot(NDIRateController(ac), man), trims, n_samples=spec.n_samples,
-                   sample_dt_s=spec.sample_dt_s, substeps=spec.substeps, maneuver=spec.maneuver)  # fmt: skip
+    pilot = ExpertPilot(NDIRateController(ac), man)
+    traj = rollout(
+        ac, pilot, trims, n_samples=spec.n_samples, sample_dt_s=spec.sample_dt_s,
+        substeps=spec.substeps, maneuver=spec.maneuver,
+    )  # fmt: skip
     runs = []
     for j, i in enumerate(kept):
         v = assess_split_s(traj.time_s, traj.states[j], traj.load_factor[j],
