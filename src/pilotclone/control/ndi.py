@@ -13,7 +13,8 @@ scaled down along its own direction until every surface fits (the three axes sha
 in proportion, so the commanded rotation keeps its axis and only its magnitude drops).
 Protection: the pitch-rate reference is capped so that the steady pull-up load factor
 ``n = cos(theta) cos(phi) + V q / g`` stays in ``n_min..n_max`` and pulled back when alpha
-leaves ``alpha_min..alpha_max`` (inside the aerodynamic data, -10..45 deg). Throttle holds a reference speed proportionally.
+leaves ``alpha_min..alpha_max`` (inside the aerodynamic data, -10..45 deg). Throttle holds a
+reference speed proportionally.
 """
 
 from __future__ import annotations
