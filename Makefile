@@ -15,8 +15,8 @@ $(STAMP): pyproject.toml
 
 run: $(STAMP)
 	$(BIN)/pilotclone trim --speed 750 --altitude 15000
-	$(BIN)/pilotclone simulate --out runs/default --speeds 600:900:50 --altitudes 10000:20000:2500 \
-		--input doublet --surface aileron --amplitude 5 --duration 10
+	$(BIN)/pilotclone demos --out runs/default --grid thesis56
+	$(BIN)/pilotclone plot demos runs/default
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -26,6 +26,7 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
+	$(BIN)/python benchmarks/bench_demos.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

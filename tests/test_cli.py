@@ -60,3 +60,50 @@ def test_simulate_bad_range_and_csv(tmp_path: Path) -> None:
                             "--commands", str(f)])  # fmt: skip
     assert r.exit_code == 2 and "line 2, column elevator_deg" in r.output
     assert not (tmp_path / "o" / "trajectory.parquet").exists()
+
+
+def test_demos_plot_and_evaluate(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["demos", "--out", str(tmp_path), "--speeds", "650,850",
+                            "--altitudes", "12000"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "expert succeeded in 2/2 runs" in r.output
+    assert len(pd.read_parquet(tmp_path / "demos" / "demos.parquet")) == 2 * 705
+    r = runner.invoke(app, ["plot", "demos", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    for name in ("fig3_2_actuator_commands", "fig3_3_angular_rates", "fig3_4_split_s_commands",
+                 "trajectories_3d"):  # fmt: skip
+        assert (tmp_path / "figures" / f"{name}.png").stat().st_size > 10_000
+    r = runner.invoke(app, ["evaluate", "--pilot", "expert", "--aircraft", "f16", "--speeds",
+                            "625,875", "--altitudes", "11000,19000", "--json", "--save",
+                            str(tmp_path / "ev")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    assert rep["success_rate"] == 1.0 and len(rep["runs"]) == 4
+    assert rep["runs"][0]["criteria"]["max_load_factor_g"]["value"] <= 9.0
+    assert (tmp_path / "ev" / "demos" / "demos.parquet").is_file()
+
+
+@pytest.mark.parametrize(
+    ("args", "msg"),
+    [
+        (["--maneuver", "loop"], "unknown maneuver 'loop'; valid: split-s"),
+        (["--mode", "repla"], "unknown mode 'repla'; valid: guided, replay"),
+        (["--grid", "big"], "unknown grid 'big'; valid: thesis56, thesis147"),
+    ],
+)
+def test_demos_bad_names(tmp_path: Path, args: list[str], msg: str) -> None:
+    r = runner.invoke(app, ["demos", "--out", str(tmp_path), *args])
+    assert r.exit_code == 2 and msg in r.output
+    assert not (tmp_path / "demos").exists()
+
+
+def test_demos_bad_rate_csv_names_line_and_column(tmp_path: Path) -> None:
+    f = tmp_path / "rates.csv"
+    f.write_text("time_s,p_dps,q_dps,r_dps\n0,0,0,0\n0.04,1,x,0\n")
+    r = runner.invoke(app, ["demos", "--out", str(tmp_path), "--mode", "replay", "--rates", str(f)])
+    assert r.exit_code == 2 and "line 3, column q_dps" in r.output
+
+
+def test_plot_demos_without_dataset(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["plot", "demos", str(tmp_path)])
+    assert r.exit_code == 2 and "no complete demonstration dataset" in r.output

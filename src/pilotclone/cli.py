@@ -22,6 +22,8 @@ bench_app = typer.Typer(
     help="Benchmarks (speed figures with ratios to peers).", no_args_is_help=True
 )
 app.add_typer(bench_app, name="bench")
+plot_app = typer.Typer(help="Figures from files a command wrote.", no_args_is_help=True)
+app.add_typer(plot_app, name="plot")
 
 
 def _fail(err: Exception) -> None:
@@ -115,6 +117,164 @@ def simulate(
     typer.echo(f"{traj.batch_size} run(s), {traj.n_samples} samples each -> {p}, {f}")
 
 
+def _points(grid: str | None, speeds: str | None, altitudes: str | None) -> tuple[list, list, str]:
+    """Trim points from a named grid or from --speeds x --altitudes."""
+    from pilotclone.sim.grids import grid_axes, grid_points, parse_values
+
+    if speeds is not None or altitudes is not None:
+        if speeds is None or altitudes is None:
+            raise typer.BadParameter("give both --speeds and --altitudes (or a --grid)")
+        try:
+            s_ax, a_ax = parse_values(speeds, "--speeds"), parse_values(altitudes, "--altitudes")
+        except ValueError as e:
+            raise typer.BadParameter(str(e)) from None
+        name = "custom"
+    else:
+        name = grid or "thesis56"
+        s_ax, a_ax = grid_axes(name)
+    s, a = grid_points(s_ax, a_ax)
+    return s.tolist(), a.tolist(), name
+
+
+def _fly_expert(
+    aircraft: str,
+    xcg: float,
+    maneuver: str,
+    mode: str,
+    rates: Path | None,
+    grid: str | None,
+    speeds: str | None,
+    altitudes: str | None,
+    workers: int,
+    strict: bool,
+    quiet: bool = False,
+):
+    from rich.progress import Progress
+
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.demos import DemoSpec, generate_demos
+    from pilotclone.maneuvers.replay import RateProfile
+
+    get_aircraft(aircraft)  # unknown names fail here, before any work
+    if rates is not None:
+        RateProfile.from_csv(rates)  # a malformed profile fails before any work
+        if mode != "replay":
+            raise typer.BadParameter("--rates FILE is a replay profile: use it with --mode replay")
+    s, a, name = _points(grid, speeds, altitudes)
+    spec = DemoSpec(tuple(s), tuple(a), aircraft=aircraft, xcg=xcg, maneuver=maneuver, mode=mode,
+                    rates_csv=str(rates) if rates else None, grid=name)  # fmt: skip
+    with Progress(disable=quiet, transient=True) as bar:
+        task = bar.add_task(f"{maneuver} ({mode}) from {len(s)} trim points", total=None)
+
+        def tick(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        return generate_demos(spec, workers=workers, strict=strict, progress=tick)
+
+
+@app.command()
+def demos(
+    out: Annotated[Path, typer.Option(help="Run folder; the dataset goes to OUT/demos/.")],
+    aircraft: Annotated[str, typer.Option(help="Aircraft name.")] = "f16",
+    maneuver: Annotated[str, typer.Option(help="Maneuver: split-s.")] = "split-s",
+    mode: Annotated[
+        str, typer.Option(help="guided (attitude feedback) or replay (rates).")
+    ] = "guided",
+    rates: Annotated[
+        Path | None, typer.Option(help="Replay rate CSV: time_s,p_dps,q_dps,r_dps.")
+    ] = None,
+    grid: Annotated[str | None, typer.Option(help="Named grid: thesis56, thesis147.")] = None,
+    speeds: Annotated[
+        str | None, typer.Option(help="Speeds ft/s (list or start:stop:step).")
+    ] = None,
+    altitudes: Annotated[str | None, typer.Option(help="Altitudes ft (list or range).")] = None,
+    xcg: Annotated[float, typer.Option(help="Centre of gravity, fraction of chord.")] = 0.35,
+    workers: Annotated[int, typer.Option(help="Processes to fly the grid with.")] = 1,
+    strict: Annotated[bool, typer.Option(help="Fail on a point that cannot be trimmed.")] = False,
+) -> None:
+    """Fly the expert from every trim point of a grid and write the demonstration dataset."""
+    from pilotclone.data.demos import write_demos
+
+    try:
+        res = _fly_expert(aircraft, xcg, maneuver, mode, rates, grid, speeds, altitudes, workers,
+                          strict)  # fmt: skip
+    except (PilotcloneError, ValueError, OSError) as e:
+        _fail(e)
+    for sk in res.skipped:
+        typer.echo(f"skipped: {sk['error']}", err=True)
+    data, manifest = write_demos(res, out)
+    failed = [(r["speed_fps"], r["altitude_ft"], r["failed"]) for r in res.runs if not r["success"]]
+    typer.echo(
+        f"{res.n_runs} runs x {res.spec.n_samples} samples = {res.table.num_rows} rows -> {data}"
+    )
+    ok = res.n_runs - len(failed)
+    typer.echo(f"expert succeeded in {ok}/{res.n_runs} runs")
+    if failed:
+        typer.echo(f"failed runs (kept, flagged success=false): {failed}")
+    typer.echo(f"manifest: {manifest}")
+
+
+@plot_app.command("demos")
+def plot_demos_cmd(
+    run_dir: Annotated[Path, typer.Argument(help="Run folder written by `pilotclone demos`.")],
+) -> None:
+    """Dataset figures (thesis Figs. 3.2-3.4 and 3-D trajectories) into RUN_DIR/figures/."""
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.evaluate.plots import plot_demos
+
+    try:
+        load_manifest(run_dir)
+    except PilotcloneError as e:
+        _fail(e)
+    for p in plot_demos(run_dir / "demos" / "demos.parquet", run_dir / "figures"):
+        typer.echo(str(p))
+
+
+@app.command()
+def evaluate(
+    pilot: Annotated[str, typer.Option(help="Pilot to fly: expert.")] = "expert",
+    aircraft: Annotated[str, typer.Option(help="Aircraft name.")] = "f16",
+    maneuver: Annotated[str, typer.Option(help="Maneuver: split-s.")] = "split-s",
+    mode: Annotated[str, typer.Option(help="Expert mode: guided or replay.")] = "guided",
+    rates: Annotated[Path | None, typer.Option(help="Replay rate CSV.")] = None,
+    grid: Annotated[str | None, typer.Option(help="Named grid.")] = None,
+    speeds: Annotated[str | None, typer.Option(help="Speeds ft/s.")] = None,
+    altitudes: Annotated[str | None, typer.Option(help="Altitudes ft.")] = None,
+    xcg: Annotated[float, typer.Option(help="Centre of gravity.")] = 0.35,
+    save: Annotated[Path | None, typer.Option(help="Write the flown runs (Parquet) here.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Fly a pilot at trim points and print the maneuver verdicts."""
+    from pilotclone.data.demos import write_demos
+
+    if pilot != "expert":
+        _fail(ValueError(f"unknown pilot {pilot!r}; valid: expert"))
+    try:
+        res = _fly_expert(aircraft, xcg, maneuver, mode, rates, grid, speeds, altitudes, 1, False,
+                          quiet=as_json)  # fmt: skip
+    except (PilotcloneError, ValueError, OSError) as e:
+        _fail(e)
+    if save is not None:
+        write_demos(res, save)
+    report = {
+        "pilot": pilot, "aircraft": aircraft, "maneuver": maneuver, "mode": mode,
+        "success_rate": res.success_rate, "skipped_points": res.skipped,
+        "runs": [{"speed_fps": r["speed_fps"], "altitude_ft": r["altitude_ft"],
+                  "success": r["success"], "failed": r["failed"],
+                  "criteria": r["criteria"]} for r in res.runs],
+    }  # fmt: skip
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    typer.echo(
+        f"{pilot} {maneuver} ({mode}): success rate {res.success_rate:.0%} over {res.n_runs} runs"
+    )
+    for r in res.runs:
+        status = "ok  " if r["success"] else "FAIL"
+        extra = "" if r["success"] else f"  failed: {', '.join(r['failed'])}"
+        typer.echo(f"  {status} {r['speed_fps']:6.0f} ft/s {r['altitude_ft']:7.0f} ft{extra}")
+
+
 @bench_app.command("sim")
 def bench_sim(as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
     """Native F-16 simulation speed against JSBSim's stock f16, measured in the same run."""
@@ -122,6 +282,21 @@ def bench_sim(as_json: Annotated[bool, typer.Option("--json", help="Print JSON."
 
     r = run_sim_benchmark()
     typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_sim_benchmark(r))
+
+
+@bench_app.command("demos")
+def bench_demos(
+    grid: Annotated[str, typer.Option(help="Named grid.")] = "thesis56",
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Seconds to produce a demonstration dataset (1 and 2 processes)."""
+    from pilotclone.bench.demos import format_demos_benchmark, run_demos_benchmark
+
+    try:
+        r = run_demos_benchmark(grid)
+    except PilotcloneError as e:
+        _fail(e)
+    typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_demos_benchmark(r))
 
 
 def main() -> None:  # pragma: no cover
