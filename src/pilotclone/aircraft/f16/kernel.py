@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit, prange
 
 from pilotclone.aircraft.f16 import data as d
-from pilotclone.aircraft.lookup import cell, lerp1, lerp1_at, lerp2, lerp2_at
+from pilotclone.aircraft.lookup import cell, lerp1, lerp1_at, lerp2_at
 
 _RAD2DEG = 180.0 / math.pi
 _ALPHA0 = d.ALPHA_DEG[0]
@@ -117,11 +117,15 @@ def power_rate(power: float, cpow: float) -> float:
 @njit(cache=True, error_model="numpy")
 def thrust(power: float, h: float, mach: float) -> float:
     """Engine thrust, lbf, from power (percent), altitude ft and Mach (function THRUST)."""
-    tmil = lerp2(_TMIL, mach, _MACH0, _DMACH, h, _ALT0, _DALT)
+    if mach != mach or h != h:
+        return math.nan
+    im, fm = cell(mach, _MACH0, _DMACH, _TMIL.shape[0])
+    ih, fh = cell(h, _ALT0, _DALT, _TMIL.shape[1])
+    tmil = lerp2_at(_TMIL, im, fm, ih, fh)
     if power < d.POWER_MIL:
-        tidl = lerp2(_TIDL, mach, _MACH0, _DMACH, h, _ALT0, _DALT)
+        tidl = lerp2_at(_TIDL, im, fm, ih, fh)
         return tidl + (tmil - tidl) * power * 0.02
-    tmax = lerp2(_TMAX, mach, _MACH0, _DMACH, h, _ALT0, _DALT)
+    tmax = lerp2_at(_TMAX, im, fm, ih, fh)
     return tmil + (tmax - tmil) * (power - d.POWER_MIL) * 0.02
 
 
@@ -211,16 +215,39 @@ def rigid_body(
     ``fx, fy, fz`` are body-axis forces in lbf excluding gravity; ``roll, pitch, yaw`` body
     moments in ft lbf; ``heng`` engine angular momentum along body x, slug ft^2/s.
     """
-    vt, alpha, beta = x[0], x[1], x[2]
     phi, theta, psi = x[3], x[4], x[5]
+    rigid_body_trig(
+        x, fx, fy, fz, roll, pitch, yaw, heng, out, math.sin(phi), math.cos(phi),
+        math.sin(theta), math.cos(theta), math.sin(psi), math.cos(psi),
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def rigid_body_trig(
+    x: np.ndarray,
+    fx: float,
+    fy: float,
+    fz: float,
+    roll: float,
+    pitch: float,
+    yaw: float,
+    heng: float,
+    out: np.ndarray,
+    sph: float,
+    cph: float,
+    sth: float,
+    cth: float,
+    spsi: float,
+    cpsi: float,
+) -> None:
+    """:func:`rigid_body` with the attitude given as the sines and cosines of the Euler angles
+    (the RK4 step takes them straight from its quaternion)."""
+    vt, alpha, beta = x[0], x[1], x[2]
     p, q, r = x[6], x[7], x[8]
     cbta = math.cos(beta)
     u = vt * math.cos(alpha) * cbta
     v = vt * math.sin(beta)
     w = vt * math.sin(alpha) * cbta
-    sth, cth = math.sin(theta), math.cos(theta)
-    sph, cph = math.sin(phi), math.cos(phi)
-    spsi, cpsi = math.sin(psi), math.cos(psi)
     udot = r * v - q * w - _G * sth + fx / _MASS
     vdot = p * w - r * u + _G * cth * sph + fy / _MASS
     wdot = q * u - p * v + _G * cth * cph + fz / _MASS
@@ -260,9 +287,22 @@ def rigid_body(
 def xdot(x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray) -> float:
     """State derivative of one aircraft into ``out`` (13); returns the normal load factor (g).
 
-    The load factor is ``-Z_aero / W`` (body z force of aerodynamics, +1 in level flight),
-    a by-product the rate controller and the datasets use.
+    The load factor is ``-Z_aero / W`` (body z force of aerodynamics; cos(theta) in steady
+    level flight), a by-product the rate controller and the datasets use.
     """
+    phi, theta, psi = x[3], x[4], x[5]
+    return xdot_trig(
+        x, u, xcg, out, math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
+        math.sin(psi), math.cos(psi),
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def xdot_trig(
+    x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray,
+    sph: float, cph: float, sth: float, cth: float, spsi: float, cpsi: float,
+) -> float:  # fmt: skip
+    """:func:`xdot` with the attitude's sines and cosines given."""
     vt, h, pw = x[0], x[11], x[12]
     mach, qbar = atmosphere(vt, h)
     out[12] = power_rate(pw, tgear(u[0]))
@@ -271,9 +311,9 @@ def xdot(x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray) -> float:
         vt, x[1], x[2], x[6], x[7], x[8], u[1], u[2], u[3], xcg
     )
     qs = qbar * d.S_FT2
-    rigid_body(
+    rigid_body_trig(
         x, qs * cx + t, qs * cy, qs * cz, qs * d.B_FT * cl, qs * d.CBAR_FT * cm, qs * d.B_FT * cn,
-        d.HENG, out,
+        d.HENG, out, sph, cph, sth, cth, spsi, cpsi,
     )  # fmt: skip
     return -qs * cz / d.WEIGHT_LB
 
@@ -343,6 +383,27 @@ def quaternion_to_euler(q0: float, q1: float, q2: float, q3: float) -> tuple[flo
 
 
 @njit(cache=True, error_model="numpy")
+def quaternion_trig(
+    q0: float, q1: float, q2: float, q3: float
+) -> tuple[float, float, float, float, float, float]:
+    """(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi) of a quaternion, read off its
+    direction-cosine matrix without inverse trigonometry."""
+    n2 = q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3
+    sth = 2.0 * (q0 * q2 - q3 * q1) / n2
+    sth = -1.0 if sth < -1.0 else (1.0 if sth > 1.0 else sth)
+    cth = math.sqrt(1.0 - sth * sth)
+    if cth < 1e-9:  # exactly vertical: phi and psi are not separable; take psi = 0
+        phi, _, _ = quaternion_to_euler(q0, q1, q2, q3)
+        return math.sin(phi), math.cos(phi), sth, cth, 0.0, 1.0
+    k = 1.0 / (n2 * cth)
+    sph = 2.0 * (q0 * q1 + q2 * q3) * k
+    cph = (n2 - 2.0 * (q1 * q1 + q2 * q2)) * k
+    spsi = 2.0 * (q0 * q3 + q1 * q2) * k
+    cpsi = (n2 - 2.0 * (q2 * q2 + q3 * q3)) * k
+    return sph, cph, sth, cth, spsi, cpsi
+
+
+@njit(cache=True, error_model="numpy")
 def rk4_one(
     x: np.ndarray,
     act: np.ndarray,
@@ -394,9 +455,12 @@ def rk4_one(
             us[5] = a1 + h * ka[s - 1, 5]
             us[6] = a2 + h * ka[s - 1, 6]
             us[7] = a3 + h * ka[s - 1, 7]
-            xs[3], xs[4], xs[5] = quaternion_to_euler(us[4], us[5], us[6], us[7])
         us[0] = thr
-        xdot(xs, us, xcg, k[s])
+        if s == 0:
+            xdot(xs, us, xcg, k[s])
+        else:
+            sph, cph, sth, cth, spsi, cpsi = quaternion_trig(us[4], us[5], us[6], us[7])
+            xdot_trig(xs, us, xcg, k[s], sph, cph, sth, cth, spsi, cpsi)
         _actuator_rates(us, cmd, lo, hi, rate, inv_tau, ka[s])
         p, q, r = xs[6], xs[7], xs[8]
         ka[s, 4] = 0.5 * (-us[5] * p - us[6] * q - us[7] * r)
