@@ -15,12 +15,32 @@ runner = CliRunner()
 
 
 def test_trim_json_has_the_published_trim() -> None:
-    r = runner.invoke(app, ["trim", "--aircraft", "f16", "--speed", "502", "--altitude", "0",
-                            "--xcg", "0.35", "--json"])  # fmt: skip
+    r = runner.invoke(
+        app,
+        [
+            "trim",
+            "--aircraft",
+            "f16",
+            "--speed",
+            "502",
+            "--altitude",
+            "0",
+            "--xcg",
+            "0.35",
+            "--json",
+        ],
+    )
     assert r.exit_code == 0, r.output
     d = json.loads(r.output)
-    for key in ("throttle", "elevator_deg", "aileron_deg", "rudder_deg", "alpha_rad", "beta_rad",
-                "residual"):  # fmt: skip
+    for key in (
+        "throttle",
+        "elevator_deg",
+        "aileron_deg",
+        "rudder_deg",
+        "alpha_rad",
+        "beta_rad",
+        "residual",
+    ):
         assert key in d
     assert d["throttle"] == pytest.approx(0.1385, abs=5e-5)
     assert d["alpha_rad"] == pytest.approx(0.03691, abs=5e-6)
@@ -41,9 +61,24 @@ def test_trim_bad_input(args: list[str], msg: str) -> None:
 
 
 def test_simulate_writes_parquet_and_figure(tmp_path: Path) -> None:
-    r = runner.invoke(app, ["simulate", "--out", str(tmp_path), "--speeds", "600,700",
-                            "--altitudes", "15000", "--input", "doublet", "--surface", "aileron",
-                            "--duration", "3"])  # fmt: skip
+    r = runner.invoke(
+        app,
+        [
+            "simulate",
+            "--out",
+            str(tmp_path),
+            "--speeds",
+            "600,700",
+            "--altitudes",
+            "15000",
+            "--input",
+            "doublet",
+            "--surface",
+            "aileron",
+            "--duration",
+            "3",
+        ],
+    )
     assert r.exit_code == 0, r.output
     df = pd.read_parquet(tmp_path / "trajectory.parquet")
     assert df["run_id"].nunique() == 2 and len(df) == 2 * 301
@@ -56,26 +91,46 @@ def test_simulate_bad_range_and_csv(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "start:stop:step" in r.output
     f = tmp_path / "c.csv"
     f.write_text("time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n0,0.3,nope,0,0\n")
-    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "o"), "--input", "csv",
-                            "--commands", str(f)])  # fmt: skip
+    r = runner.invoke(
+        app, ["simulate", "--out", str(tmp_path / "o"), "--input", "csv", "--commands", str(f)]
+    )
     assert r.exit_code == 2 and "line 2, column elevator_deg" in r.output
     assert not (tmp_path / "o" / "trajectory.parquet").exists()
 
 
 def test_demos_plot_and_evaluate(tmp_path: Path) -> None:
-    r = runner.invoke(app, ["demos", "--out", str(tmp_path), "--speeds", "650,850",
-                            "--altitudes", "12000"])  # fmt: skip
+    r = runner.invoke(
+        app, ["demos", "--out", str(tmp_path), "--speeds", "650,850", "--altitudes", "12000"]
+    )
     assert r.exit_code == 0, r.output
     assert "expert succeeded in 2/2 runs" in r.output
     assert len(pd.read_parquet(tmp_path / "demos" / "demos.parquet")) == 2 * 705
     r = runner.invoke(app, ["plot", "demos", str(tmp_path)])
     assert r.exit_code == 0, r.output
-    for name in ("fig3_2_actuator_commands", "fig3_3_angular_rates", "fig3_4_split_s_commands",
-                 "trajectories_3d"):  # fmt: skip
+    for name in (
+        "fig3_2_actuator_commands",
+        "fig3_3_angular_rates",
+        "fig3_4_split_s_commands",
+        "trajectories_3d",
+    ):
         assert (tmp_path / "figures" / f"{name}.png").stat().st_size > 10_000
-    r = runner.invoke(app, ["evaluate", "--pilot", "expert", "--aircraft", "f16", "--speeds",
-                            "625,875", "--altitudes", "11000,19000", "--json", "--save",
-                            str(tmp_path / "ev")])  # fmt: skip
+    r = runner.invoke(
+        app,
+        [
+            "evaluate",
+            "--pilot",
+            "expert",
+            "--aircraft",
+            "f16",
+            "--speeds",
+            "625,875",
+            "--altitudes",
+            "11000,19000",
+            "--json",
+            "--save",
+            str(tmp_path / "ev"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     rep = json.loads(r.output)
     assert rep["success_rate"] == 1.0 and len(rep["runs"]) == 4

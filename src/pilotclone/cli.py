@@ -57,9 +57,12 @@ def trim(
     try:
         ac = get_aircraft(aircraft, xcg=xcg)
         tp = ac.trim(
-            speed, altitude, gamma_rad=np.radians(gamma), turn_rate_rps=np.radians(turn_rate),
+            speed,
+            altitude,
+            gamma_rad=np.radians(gamma),
+            turn_rate_rps=np.radians(turn_rate),
             pullup_rate_rps=np.radians(pullup_rate),
-        )  # fmt: skip
+        )
     except (PilotcloneError, ValueError) as e:
         _fail(e)
     d = tp.as_dict()
@@ -67,8 +70,18 @@ def trim(
         typer.echo(json.dumps(d, indent=2))
         return
     typer.echo(f"trim of {tp.label} (xcg {xcg})")
-    for key in ("throttle", "elevator_deg", "aileron_deg", "rudder_deg", "alpha_rad", "beta_rad",
-                "phi_rad", "theta_rad", "power_percent", "residual"):  # fmt: skip
+    for key in (
+        "throttle",
+        "elevator_deg",
+        "aileron_deg",
+        "rudder_deg",
+        "alpha_rad",
+        "beta_rad",
+        "phi_rad",
+        "theta_rad",
+        "power_percent",
+        "residual",
+    ):
         v = d[key]
         typer.echo(f"  {key:14s} {v:.6g}" if isinstance(v, float) else f"  {key:14s} {v}")
 
@@ -161,8 +174,16 @@ def _fly_expert(
         if mode != "replay":
             raise typer.BadParameter("--rates FILE is a replay profile: use it with --mode replay")
     s, a, name = _points(grid, speeds, altitudes)
-    spec = DemoSpec(tuple(s), tuple(a), aircraft=aircraft, xcg=xcg, maneuver=maneuver, mode=mode,
-                    rates_csv=str(rates) if rates else None, grid=name)  # fmt: skip
+    spec = DemoSpec(
+        tuple(s),
+        tuple(a),
+        aircraft=aircraft,
+        xcg=xcg,
+        maneuver=maneuver,
+        mode=mode,
+        rates_csv=str(rates) if rates else None,
+        grid=name,
+    )
     with Progress(disable=quiet, transient=True) as bar:
         task = bar.add_task(f"{maneuver} ({mode}) from {len(s)} trim points", total=None)
 
@@ -196,8 +217,9 @@ def demos(
     from pilotclone.data.demos import write_demos
 
     try:
-        res = _fly_expert(aircraft, xcg, maneuver, mode, rates, grid, speeds, altitudes, workers,
-                          strict)  # fmt: skip
+        res = _fly_expert(
+            aircraft, xcg, maneuver, mode, rates, grid, speeds, altitudes, workers, strict
+        )
     except (PilotcloneError, ValueError, OSError) as e:
         _fail(e)
     for sk in res.skipped:
@@ -231,8 +253,86 @@ def plot_demos_cmd(
 
 
 @app.command()
+def train(
+    data: Annotated[Path, typer.Option(help="Run folder with demos/ (from `pilotclone demos`).")],
+    out: Annotated[Path, typer.Option(help="Training run folder to write.")],
+    features: Annotated[
+        str, typer.Option(help="Feature set: thesis18 or invariant20.")
+    ] = "thesis18",
+    window: Annotated[int, typer.Option(help="Window length, samples.")] = 50,
+    hidden: Annotated[int, typer.Option(help="Encoder LSTM units.")] = 64,
+    pred_layers: Annotated[int, typer.Option(help="Prediction-branch LSTM layers.")] = 2,
+    max_epochs: Annotated[int, typer.Option(help="Epoch limit.")] = 60,
+    patience: Annotated[int, typer.Option(help="Early-stopping patience, epochs.")] = 6,
+    batch_size: Annotated[int, typer.Option(help="Windows per batch.")] = 256,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-3,
+    seed: Annotated[int, typer.Option(help="Seed of initialisation and shuffling.")] = 0,
+    include_failed: Annotated[
+        bool, typer.Option(help="Train on runs the expert failed too.")
+    ] = False,
+    resume: Annotated[bool, typer.Option(help="Continue the run in OUT.")] = False,
+) -> None:
+    """Behaviour cloning: train the composite LSTM autoencoder on demonstrations."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.evaluate.plots import plot_training_curves
+    from pilotclone.learn.bc import read_metrics
+    from pilotclone.learn.bc import train as run_training
+    from pilotclone.policy import PolicyConfig
+
+    try:
+        manifest = load_manifest(data)
+        cfg = PolicyConfig(
+            feature_set=features,
+            window=window,
+            hidden=hidden,
+            pred_layers=pred_layers,
+            max_epochs=max_epochs,
+            patience=patience,
+            batch_size=batch_size,
+            lr=lr,
+            seed=seed,
+            include_failed=include_failed,
+        )
+        limits = get_aircraft(manifest["spec"]["aircraft"]).control_limits
+        cols = [
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+        ]
+        with Progress(*cols, transient=True) as bar:
+            task = bar.add_task("training", total=max_epochs, info="")
+
+            def tick(epoch: int, total: int, rec: dict) -> None:
+                bar.update(task, completed=epoch, info=f"epoch {epoch} val {rec['val_loss']:.5f}")
+
+            res = run_training(data, out, cfg, limits, resume=resume, progress=tick)
+    except (PilotcloneError, ValueError, OSError) as e:
+        _fail(e)
+    if res.excluded_failed:
+        typer.echo(
+            f"left out {res.excluded_failed} run(s) the expert failed (--include-failed "
+            "to keep them)"
+        )
+    fig = plot_training_curves(read_metrics(out), out / "figures" / "mse_per_actuator.png")
+    typer.echo(
+        f"{res.epochs} epochs in {res.seconds:.0f} s; best epoch {res.best_epoch}, validation "
+        f"loss {res.best_val_loss:.5f} (initial {res.initial_val_loss:.5f})\n"
+        f"test-split MSE per actuator: "
+        + ", ".join(f"{k} {v:.5f}" for k, v in res.test["mse"].items())
+        + f"\nbest checkpoint: {out / 'checkpoints' / 'best.pt'}; curves: {fig}"
+    )
+
+
+@app.command()
 def evaluate(
-    pilot: Annotated[str, typer.Option(help="Pilot to fly: expert.")] = "expert",
+    pilot: Annotated[str, typer.Option(help="Pilot to fly: expert (or give --policy).")] = "expert",
+    policy: Annotated[
+        Path | None, typer.Option(help="Checkpoint, or a training run folder.")
+    ] = None,
     aircraft: Annotated[str, typer.Option(help="Aircraft name.")] = "f16",
     maneuver: Annotated[str, typer.Option(help="Maneuver: split-s.")] = "split-s",
     mode: Annotated[str, typer.Option(help="Expert mode: guided or replay.")] = "guided",
@@ -241,28 +341,46 @@ def evaluate(
     speeds: Annotated[str | None, typer.Option(help="Speeds ft/s.")] = None,
     altitudes: Annotated[str | None, typer.Option(help="Altitudes ft.")] = None,
     xcg: Annotated[float, typer.Option(help="Centre of gravity.")] = 0.35,
-    save: Annotated[Path | None, typer.Option(help="Write the flown runs (Parquet) here.")] = None,
+    save: Annotated[
+        Path | None, typer.Option(help="Write flown runs (Parquet) and figures here.")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
-    """Fly a pilot at trim points and print the maneuver verdicts."""
+    """Fly a pilot at trim points and print the maneuver verdicts (and, for a learned
+    policy, its distance to the expert from the same points)."""
+    if policy is not None:
+        _evaluate_policy(policy, aircraft, xcg, grid, speeds, altitudes, save, as_json)
+        return
     from pilotclone.data.demos import write_demos
 
     if pilot != "expert":
-        _fail(ValueError(f"unknown pilot {pilot!r}; valid: expert"))
+        _fail(ValueError(f"unknown pilot {pilot!r}; valid: expert, or --policy CKPT"))
     try:
-        res = _fly_expert(aircraft, xcg, maneuver, mode, rates, grid, speeds, altitudes, 1, False,
-                          quiet=as_json)  # fmt: skip
+        res = _fly_expert(
+            aircraft, xcg, maneuver, mode, rates, grid, speeds, altitudes, 1, False, quiet=as_json
+        )
     except (PilotcloneError, ValueError, OSError) as e:
         _fail(e)
     if save is not None:
         write_demos(res, save)
     report = {
-        "pilot": pilot, "aircraft": aircraft, "maneuver": maneuver, "mode": mode,
-        "success_rate": res.success_rate, "skipped_points": res.skipped,
-        "runs": [{"speed_fps": r["speed_fps"], "altitude_ft": r["altitude_ft"],
-                  "success": r["success"], "failed": r["failed"],
-                  "criteria": r["criteria"]} for r in res.runs],
-    }  # fmt: skip
+        "pilot": pilot,
+        "aircraft": aircraft,
+        "maneuver": maneuver,
+        "mode": mode,
+        "success_rate": res.success_rate,
+        "skipped_points": res.skipped,
+        "runs": [
+            {
+                "speed_fps": r["speed_fps"],
+                "altitude_ft": r["altitude_ft"],
+                "success": r["success"],
+                "failed": r["failed"],
+                "criteria": r["criteria"],
+            }
+            for r in res.runs
+        ],
+    }
     if as_json:
         typer.echo(json.dumps(report, indent=2))
         return
@@ -273,6 +391,66 @@ def evaluate(
         status = "ok  " if r["success"] else "FAIL"
         extra = "" if r["success"] else f"  failed: {', '.join(r['failed'])}"
         typer.echo(f"  {status} {r['speed_fps']:6.0f} ft/s {r['altitude_ft']:7.0f} ft{extra}")
+
+
+def _evaluate_policy(
+    policy: Path,
+    aircraft: str,
+    xcg: float,
+    grid: str | None,
+    speeds: str | None,
+    altitudes: str | None,
+    save: Path | None,
+    as_json: bool,
+) -> None:
+    from pilotclone.data.files import write_trajectory
+    from pilotclone.evaluate.closed_loop import evaluate_policy, open_loop_test_mse
+    from pilotclone.evaluate.plots import plot_policy_vs_expert
+    from pilotclone.policy import load_checkpoint
+
+    try:
+        ckpt = load_checkpoint(policy)
+        if grid is None and speeds is None and altitudes is None:
+            sets = [_points("thesis56", None, None), _points("heldout72", None, None)]
+        else:
+            sets = [_points(grid, speeds, altitudes)]
+        run_dir = policy if policy.is_dir() else policy.parent.parent
+        report: dict = {
+            "policy": str(policy),
+            "aircraft": aircraft,
+            "open_loop_test_mse": open_loop_test_mse(run_dir),
+            "grids": {},
+        }
+        for s, a, name in sets:
+            rep, flown, expert = evaluate_policy(ckpt, s, a, aircraft=aircraft, xcg=xcg)
+            report["grids"][name] = rep
+            if save is not None:
+                write_trajectory(flown, save / f"{name}_policy.parquet")
+                write_trajectory(expert, save / f"{name}_expert.parquet")
+                plot_policy_vs_expert(flown, expert, save / "figures", prefix=name)
+    except (PilotcloneError, ValueError, OSError) as e:
+        _fail(e)
+    if save is not None:
+        (save / "evaluation.json").write_text(json.dumps(report, indent=1))
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    ol = report["open_loop_test_mse"]
+    if ol:
+        typer.echo(
+            "open-loop test-split MSE: " + ", ".join(f"{k} {v:.5f}" for k, v in ol["mse"].items())
+        )
+    typer.echo(
+        f"{'grid':10s} {'runs':>4s} {'policy ok':>9s} {'expert ok':>9s} {'departed':>8s} "
+        f"{'pos RMSE ft':>11s} {'att RMSE deg':>12s} {'rate RMSE dps':>13s} {'cmd RMSE':>8s}"
+    )
+    for name, r in report["grids"].items():
+        typer.echo(
+            f"{name:10s} {r['n_runs']:4d} {r['success_rate']:9.0%} "
+            f"{r['expert_success_rate']:9.0%} {r['departed_runs']:8d} "
+            f"{r['mean_position_rmse_ft']:11.0f} {r['mean_attitude_rmse_deg']:12.1f} "
+            f"{r['mean_rate_rmse_dps']:13.1f} {r['mean_command_rmse']:8.3f}"
+        )
 
 
 @bench_app.command("sim")

@@ -15,17 +15,31 @@ from pilotclone.errors import SimulationDivergedError
 
 
 def _random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-    x = np.column_stack([
-        rng.uniform(300, 900, n), rng.uniform(-0.1, 0.6, n), rng.uniform(-0.3, 0.3, n),
-        rng.uniform(-3, 3, n), rng.uniform(-1.2, 1.2, n), rng.uniform(-3, 3, n),
-        rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n),
-        rng.uniform(-1e4, 1e4, n), rng.uniform(-1e4, 1e4, n), rng.uniform(0, 4e4, n),
-        rng.uniform(0, 100, n),
-    ])  # fmt: skip
-    u = np.column_stack([
-        rng.uniform(0, 1, n), rng.uniform(-25, 25, n), rng.uniform(-21.5, 21.5, n),
-        rng.uniform(-30, 30, n),
-    ])  # fmt: skip
+    x = np.column_stack(
+        [
+            rng.uniform(300, 900, n),
+            rng.uniform(-0.1, 0.6, n),
+            rng.uniform(-0.3, 0.3, n),
+            rng.uniform(-3, 3, n),
+            rng.uniform(-1.2, 1.2, n),
+            rng.uniform(-3, 3, n),
+            rng.uniform(-1, 1, n),
+            rng.uniform(-1, 1, n),
+            rng.uniform(-1, 1, n),
+            rng.uniform(-1e4, 1e4, n),
+            rng.uniform(-1e4, 1e4, n),
+            rng.uniform(0, 4e4, n),
+            rng.uniform(0, 100, n),
+        ]
+    )
+    u = np.column_stack(
+        [
+            rng.uniform(0, 1, n),
+            rng.uniform(-25, 25, n),
+            rng.uniform(-21.5, 21.5, n),
+            rng.uniform(-30, 30, n),
+        ]
+    )
     return x, u
 
 
@@ -60,25 +74,36 @@ def test_no_thrust_no_aero_is_free_fall(rng: np.random.Generator) -> None:
         k.rigid_body(xi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, out)
         # velocity in NED from the position rates; its time derivative must be (0, 0, g)
         vt, alpha, beta = xi[0], xi[1], xi[2]
-        uvw = vt * np.array([math.cos(alpha) * math.cos(beta), math.sin(beta),
-                             math.sin(alpha) * math.cos(beta)])  # fmt: skip
+        uvw = vt * np.array(
+            [math.cos(alpha) * math.cos(beta), math.sin(beta), math.sin(alpha) * math.cos(beta)]
+        )
         cb, sb = math.cos(beta), math.sin(beta)
         ca, sa = math.cos(alpha), math.sin(alpha)
         vdot, adot, bdot = out[0], out[1], out[2]
-        duvw = np.array([
-            vdot * ca * cb - vt * sa * cb * adot - vt * ca * sb * bdot,
-            vdot * sb + vt * cb * bdot,
-            vdot * sa * cb + vt * ca * cb * adot - vt * sa * sb * bdot,
-        ])  # fmt: skip
+        duvw = np.array(
+            [
+                vdot * ca * cb - vt * sa * cb * adot - vt * ca * sb * bdot,
+                vdot * sb + vt * cb * bdot,
+                vdot * sa * cb + vt * ca * cb * adot - vt * sa * sb * bdot,
+            ]
+        )
         phi, th, psi = xi[3], xi[4], xi[5]
         # body-to-NED rotation (3-2-1)
-        cph, sph, cth, sth, cps, sps = (math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
-                                        math.cos(psi), math.sin(psi))  # fmt: skip
-        r = np.array([
-            [cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps],
-            [cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps],
-            [-sth, sph * cth, cph * cth],
-        ])  # fmt: skip
+        cph, sph, cth, sth, cps, sps = (
+            math.cos(phi),
+            math.sin(phi),
+            math.cos(th),
+            math.sin(th),
+            math.cos(psi),
+            math.sin(psi),
+        )
+        r = np.array(
+            [
+                [cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps],
+                [cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps],
+                [-sth, sph * cth, cph * cth],
+            ]
+        )
         np.testing.assert_allclose(r @ duvw, [0.0, 0.0, d.G_FPS2], atol=1e-9)
         np.testing.assert_allclose(out[3:9], 0.0, atol=1e-12)
         np.testing.assert_allclose(out[9:12], [*(r @ uvw)[:2], -(r @ uvw)[2]], rtol=1e-12)
@@ -97,9 +122,13 @@ def test_1d_lookup_returns_node_values(table: np.ndarray, x0: float, dx: float, 
 
 @pytest.mark.parametrize(
     ("table", "r0", "dr", "name"),
-    [(d.CX, -24.0, 12.0, "CX"), (d.CM, -24.0, 12.0, "CM"), (d.DLDA, -30.0, 10.0, "DLDA"),
-     (d.CL, 0.0, 5.0, "CL")],
-)  # fmt: skip
+    [
+        (d.CX, -24.0, 12.0, "CX"),
+        (d.CM, -24.0, 12.0, "CM"),
+        (d.DLDA, -30.0, 10.0, "DLDA"),
+        (d.CL, 0.0, 5.0, "CL"),
+    ],
+)
 def test_2d_lookup_returns_node_values(table: np.ndarray, r0: float, dr: float, name: str) -> None:
     t = np.ascontiguousarray(table)
     for i, j in np.ndindex(t.shape):

@@ -15,11 +15,34 @@ from pilotclone.errors import TrimError, UnknownNameError
 from pilotclone.sim.grids import grid_axes, grid_points, parse_values
 
 REQUIRED = (
-    "run_id", "time_s", "vt_fps", "alpha_rad", "beta_rad", "phi_rad", "theta_rad", "psi_rad",
-    "p_rps", "q_rps", "r_rps", "pn_ft", "pe_ft", "pd_ft", "an_g", "throttle", "elevator_deg",
-    "aileron_deg", "rudder_deg", "cmd_elevator_deg", "p_ref_rps", "q_ref_rps", "r_ref_rps",
-    "phase", "success", "trim_speed_fps", "trim_altitude_ft",
-)  # fmt: skip
+    "run_id",
+    "time_s",
+    "vt_fps",
+    "alpha_rad",
+    "beta_rad",
+    "phi_rad",
+    "theta_rad",
+    "psi_rad",
+    "p_rps",
+    "q_rps",
+    "r_rps",
+    "pn_ft",
+    "pe_ft",
+    "pd_ft",
+    "an_g",
+    "throttle",
+    "elevator_deg",
+    "aileron_deg",
+    "rudder_deg",
+    "cmd_elevator_deg",
+    "p_ref_rps",
+    "q_ref_rps",
+    "r_ref_rps",
+    "phase",
+    "success",
+    "trim_speed_fps",
+    "trim_altitude_ft",
+)
 
 
 @pytest.fixture(scope="module")

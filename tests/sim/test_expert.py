@@ -54,5 +54,6 @@ def test_rollout_records_references_phases_and_labels() -> None:
 def test_rollout_rejects_bad_lengths(bad: int) -> None:
     ac = F16()
     with pytest.raises(ValueError, match="n_samples"):
-        rollout(ac, ExpertPilot(NDIRateController(ac), SplitS()), [ac.trim(700, 12000)],
-                n_samples=bad)  # fmt: skip
+        rollout(
+            ac, ExpertPilot(NDIRateController(ac), SplitS()), [ac.trim(700, 12000)], n_samples=bad
+        )

@@ -38,11 +38,27 @@ def test_doublet_moves_only_the_elevator_and_pitches(doublet_traj: Trajectory) -
 def test_trajectory_validates_shapes(doublet_traj: Trajectory) -> None:
     t = doublet_traj
     with pytest.raises(ValueError, match=r"states must have shape \(B, 401, 13\)"):
-        Trajectory(t.time_s, t.states[:, :, :12], t.commands, t.controls, t.load_factor,
-                   t.reference_rates, t.pilot, t.expert_label)  # fmt: skip
+        Trajectory(
+            t.time_s,
+            t.states[:, :, :12],
+            t.commands,
+            t.controls,
+            t.load_factor,
+            t.reference_rates,
+            t.pilot,
+            t.expert_label,
+        )
     with pytest.raises(ValueError, match="strictly increasing"):
-        Trajectory(t.time_s[::-1], t.states, t.commands, t.controls, t.load_factor,
-                   t.reference_rates, t.pilot, t.expert_label)  # fmt: skip
+        Trajectory(
+            t.time_s[::-1],
+            t.states,
+            t.commands,
+            t.controls,
+            t.load_factor,
+            t.reference_rates,
+            t.pilot,
+            t.expert_label,
+        )
     with pytest.raises(ValueError):
         t.states[0, 0, 0] = 1.0  # frozen arrays
 
@@ -51,8 +67,19 @@ def test_file_reads_back_with_plain_pandas(doublet_traj: Trajectory, tmp_path: P
     p = write_trajectory(doublet_traj, tmp_path / "t.parquet")
     df = pd.read_parquet(p)
     assert len(df) == 2 * 401
-    for col in ("run_id", "time_s", "vt_fps", "alpha_rad", "pd_ft", "an_g", "throttle",
-                "elevator_deg", "aileron_deg", "rudder_deg", "pilot"):  # fmt: skip
+    for col in (
+        "run_id",
+        "time_s",
+        "vt_fps",
+        "alpha_rad",
+        "pd_ft",
+        "an_g",
+        "throttle",
+        "elevator_deg",
+        "aileron_deg",
+        "rudder_deg",
+        "pilot",
+    ):
         assert col in df.columns
     np.testing.assert_allclose(df["pd_ft"].to_numpy()[:401], -doublet_traj.state("h")[0])
     # body-axis normal load factor in steady level flight: cos(theta) (about 1 g)
@@ -85,13 +112,17 @@ def test_csv_commands(tmp_path: Path) -> None:
     ("text", "msg"),
     [
         ("time,throttle\n", "line 1 must be the header"),
-        ("time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n0,0.3,x,0,0\n",
-         "line 2, column elevator_deg: 'x' is not a number"),
+        (
+            "time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n0,0.3,x,0,0\n",
+            "line 2, column elevator_deg: 'x' is not a number",
+        ),
         ("time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n0,0.3,1,0\n", "line 2 has 4 fields"),
-        ("time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n1,0,0,0,0\n0,0,0,0,0\n",
-         "line 3, column time_s: times must increase"),
+        (
+            "time_s,throttle,elevator_deg,aileron_deg,rudder_deg\n1,0,0,0,0\n0,0,0,0,0\n",
+            "line 3, column time_s: times must increase",
+        ),
     ],
-)  # fmt: skip
+)
 def test_malformed_csv_names_line_and_column(tmp_path: Path, text: str, msg: str) -> None:
     f = tmp_path / "c.csv"
     f.write_text(text)

@@ -19,12 +19,35 @@ import numpy as np
 from numpy.typing import NDArray
 
 STATE_NAMES: tuple[str, ...] = (
-    "vt", "alpha", "beta", "phi", "theta", "psi", "p", "q", "r", "pn", "pe", "h", "pow",
-)  # fmt: skip
+    "vt",
+    "alpha",
+    "beta",
+    "phi",
+    "theta",
+    "psi",
+    "p",
+    "q",
+    "r",
+    "pn",
+    "pe",
+    "h",
+    "pow",
+)
 STATE_UNITS: tuple[str, ...] = (
-    "ft/s", "rad", "rad", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "ft", "ft", "ft",
+    "ft/s",
+    "rad",
+    "rad",
+    "rad",
+    "rad",
+    "rad",
+    "rad/s",
+    "rad/s",
+    "rad/s",
+    "ft",
+    "ft",
+    "ft",
     "percent",
-)  # fmt: skip
+)
 CONTROL_NAMES: tuple[str, ...] = ("throttle", "elevator", "aileron", "rudder")
 CONTROL_UNITS: tuple[str, ...] = ("0..1", "deg", "deg", "deg")
 N_STATES = len(STATE_NAMES)

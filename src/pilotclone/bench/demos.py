@@ -34,8 +34,9 @@ def run_demos_benchmark(grid: str = "thesis56") -> DemosBenchResult:
             res = generate_demos(spec, workers=w)
             write_demos(res, d)
             times[w] = time.perf_counter() - t0
-    return DemosBenchResult(grid, res.n_runs, res.table.num_rows, times[1], times[2],
-                            res.success_rate)  # fmt: skip
+    return DemosBenchResult(
+        grid, res.n_runs, res.table.num_rows, times[1], times[2], res.success_rate
+    )
 
 
 def format_demos_benchmark(r: DemosBenchResult) -> str:

@@ -92,19 +92,31 @@ def run_sim_benchmark(
 
 def format_sim_benchmark(r: SimBenchResult) -> str:
     rows = [
-        ("native F-16, 1 aircraft (RK4, dt 0.01 s)", f"{r.single_steps_per_s:,.0f} steps/s",
-         f"{r.single_sim_s_per_wall_s:,.0f}x real time", f"{r.single_vs_jsbsim:.2f}x JSBSim"),
-        (f"native F-16, batch {r.batch}",
-         f"{r.batched_aircraft_steps_per_s:,.0f} aircraft-steps/s",
-         f"{r.batched_sim_s_per_wall_s:,.0f} aircraft-s per s",
-         f"{r.batched_vs_jsbsim:.1f}x JSBSim"),
-        (f"JSBSim stock f16 run() (dt {r.jsbsim_dt_s:.4f} s)",
-         f"{r.jsbsim_steps_per_s:,.0f} steps/s",
-         f"{r.jsbsim_sim_s_per_wall_s:,.0f}x real time", "1.00x"),
-        ("AeroBenchVVPython (published, not run here)",
-         f"{AEROBENCH_PUBLISHED_RK4_STEPS_PER_S:,.0f} steps/s", "",
-         f"batch is {r.batched_vs_aerobench_published:,.0f}x"),
-    ]  # fmt: skip
+        (
+            "native F-16, 1 aircraft (RK4, dt 0.01 s)",
+            f"{r.single_steps_per_s:,.0f} steps/s",
+            f"{r.single_sim_s_per_wall_s:,.0f}x real time",
+            f"{r.single_vs_jsbsim:.2f}x JSBSim",
+        ),
+        (
+            f"native F-16, batch {r.batch}",
+            f"{r.batched_aircraft_steps_per_s:,.0f} aircraft-steps/s",
+            f"{r.batched_sim_s_per_wall_s:,.0f} aircraft-s per s",
+            f"{r.batched_vs_jsbsim:.1f}x JSBSim",
+        ),
+        (
+            f"JSBSim stock f16 run() (dt {r.jsbsim_dt_s:.4f} s)",
+            f"{r.jsbsim_steps_per_s:,.0f} steps/s",
+            f"{r.jsbsim_sim_s_per_wall_s:,.0f}x real time",
+            "1.00x",
+        ),
+        (
+            "AeroBenchVVPython (published, not run here)",
+            f"{AEROBENCH_PUBLISHED_RK4_STEPS_PER_S:,.0f} steps/s",
+            "",
+            f"batch is {r.batched_vs_aerobench_published:,.0f}x",
+        ),
+    ]
     w = [max(len(row[i]) for row in rows) for i in range(4)]
     lines = ["  ".join(c.ljust(w[i]) for i, c in enumerate(row)) for row in rows]
     return "\n".join([*lines, f"(numba threads: {r.threads})"])

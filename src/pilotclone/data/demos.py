@@ -102,15 +102,25 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
             skipped.append({"index": i, "speed_fps": s, "altitude_ft": a, "error": str(e)})
             continue
         good.append(i)
-    pts = ac.trim_batch([spec.speeds_fps[i] for i in good], [spec.altitudes_ft[i] for i in good],
-                        strict=False) if good else []  # fmt: skip
+    pts = (
+        ac.trim_batch(
+            [spec.speeds_fps[i] for i in good], [spec.altitudes_ft[i] for i in good], strict=False
+        )
+        if good
+        else []
+    )
     kept = []
     for i, tp in zip(good, pts):
         if tp is None:
             s, a = spec.speeds_fps[i], spec.altitudes_ft[i]
-            skipped.append({"index": i, "speed_fps": s, "altitude_ft": a,
-                            "error": f"trim of {spec.aircraft} at {s:g} ft/s, {a:g} ft did not "
-                                     "converge"})  # fmt: skip
+            skipped.append(
+                {
+                    "index": i,
+                    "speed_fps": s,
+                    "altitude_ft": a,
+                    "error": f"trim of {spec.aircraft} at {s:g} ft/s, {a:g} ft did not converge",
+                }
+            )
             continue
         kept.append(i)
         trims.append(tp)
@@ -119,21 +129,37 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
     if spec.mode == "guided":
         man = SplitS()
     else:
-        prof = (RateProfile.from_csv(spec.rates_csv) if spec.rates_csv
-                else RateProfile.default_split_s())  # fmt: skip
+        prof = (
+            RateProfile.from_csv(spec.rates_csv)
+            if spec.rates_csv
+            else RateProfile.default_split_s()
+        )
         man = Replay(prof)
     pilot = ExpertPilot(NDIRateController(ac), man)
     traj = rollout(
-        ac, pilot, trims, n_samples=spec.n_samples, sample_dt_s=spec.sample_dt_s,
-        substeps=spec.substeps, maneuver=spec.maneuver,
-    )  # fmt: skip
+        ac,
+        pilot,
+        trims,
+        n_samples=spec.n_samples,
+        sample_dt_s=spec.sample_dt_s,
+        substeps=spec.substeps,
+        maneuver=spec.maneuver,
+    )
     runs = []
     for j, i in enumerate(kept):
-        v = assess_split_s(traj.time_s, traj.states[j], traj.load_factor[j],
-                           bool(traj.meta["finished"][j]))  # fmt: skip
-        runs.append({"run_id": i, "speed_fps": trims[j].speed_fps,
-                     "altitude_ft": trims[j].altitude_ft, "success": v.success,
-                     "failed": v.failed(), "criteria": v.criteria})  # fmt: skip
+        v = assess_split_s(
+            traj.time_s, traj.states[j], traj.load_factor[j], bool(traj.meta["finished"][j])
+        )
+        runs.append(
+            {
+                "run_id": i,
+                "speed_fps": trims[j].speed_fps,
+                "altitude_ft": trims[j].altitude_ft,
+                "success": v.success,
+                "failed": v.failed(),
+                "criteria": v.criteria,
+            }
+        )
     table = trajectory_table(traj, run_ids=kept)
     n = traj.n_samples
     phase = np.asarray(traj.meta["phase"], dtype=np.int8).reshape(-1)

@@ -23,9 +23,18 @@ SCHEMA_VERSION = 1
 
 # (column, state index or None, transform) in file order
 _STATE_COLUMNS = (
-    ("vt_fps", 0), ("alpha_rad", 1), ("beta_rad", 2), ("phi_rad", 3), ("theta_rad", 4),
-    ("psi_rad", 5), ("p_rps", 6), ("q_rps", 7), ("r_rps", 8), ("pn_ft", 9), ("pe_ft", 10),
-)  # fmt: skip
+    ("vt_fps", 0),
+    ("alpha_rad", 1),
+    ("beta_rad", 2),
+    ("phi_rad", 3),
+    ("theta_rad", 4),
+    ("psi_rad", 5),
+    ("p_rps", 6),
+    ("q_rps", 7),
+    ("r_rps", 8),
+    ("pn_ft", 9),
+    ("pe_ft", 10),
+)
 _CONTROL_COLUMNS = ("throttle", "elevator_deg", "aileron_deg", "rudder_deg")
 
 
@@ -95,8 +104,12 @@ def write_table_atomic(table: pa.Table, path: str | Path, meta: dict[str, Any]) 
 def write_trajectory(traj: Trajectory, path: str | Path) -> Path:
     """Write a trajectory as Parquet (atomically), its metadata in the file."""
     units = {
-        "time_s": "s", "vt_fps": "ft/s", "an_g": "g", "power_pct": "percent", "throttle": "0..1",
-    }  # fmt: skip
+        "time_s": "s",
+        "vt_fps": "ft/s",
+        "an_g": "g",
+        "power_pct": "percent",
+        "throttle": "0..1",
+    }
     return write_table_atomic(trajectory_table(traj), path, {"meta": traj.meta, "units": units})
 
 

@@ -81,9 +81,23 @@ def plot_demos(demos_parquet: str | Path, out_dir: str | Path) -> list[Path]:
     import pyarrow.parquet as pq
 
     out_dir = Path(out_dir)
-    cols = ["run_id", "time_s", "p_rps", "q_rps", "r_rps", "pn_ft", "pe_ft", "h_ft",
-            "cmd_throttle", "cmd_elevator_deg", "cmd_aileron_deg", "cmd_rudder_deg",
-            "trim_speed_fps", "trim_altitude_ft", "success"]  # fmt: skip
+    cols = [
+        "run_id",
+        "time_s",
+        "p_rps",
+        "q_rps",
+        "r_rps",
+        "pn_ft",
+        "pe_ft",
+        "h_ft",
+        "cmd_throttle",
+        "cmd_elevator_deg",
+        "cmd_aileron_deg",
+        "cmd_rudder_deg",
+        "trim_speed_fps",
+        "trim_altitude_ft",
+        "success",
+    ]
     t = pq.read_table(demos_parquet, columns=cols)
     raw = {c: t.column(c).to_numpy() for c in cols}
     n = int(np.sum(raw["run_id"] == raw["run_id"][0]))
@@ -135,4 +149,91 @@ def plot_demos(demos_parquet: str | Path, out_dir: str | Path) -> list[Path]:
     ax3.set_zlabel("altitude (ft)")
     ax3.set_title("Split-S trajectories (dotted: expert failed)")
     paths.append(_save(fig, out_dir / "trajectories_3d.png"))
+    return paths
+
+
+def plot_training_curves(metrics: list[dict], path: str | Path) -> Path:
+    """Per-actuator train/validation MSE over epochs (thesis Fig. 3.7)."""
+    path = Path(path)
+    ep = [m["epoch"] for m in metrics]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    for ax, name in zip(axes.ravel(), ("throttle", "elevator", "aileron", "rudder")):
+        ax.semilogy(ep, [m["train_mse"][name] for m in metrics], label="train")
+        ax.semilogy(ep, [m["val_mse"][name] for m in metrics], label="validation")
+        ax.set_title(f"{name} MSE (normalised command)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend()
+    for ax in axes[-1]:
+        ax.set_xlabel("epoch")
+    fig.suptitle("Behaviour cloning: per-actuator MSE (thesis Fig. 3.7)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_policy_vs_expert(
+    policy: Trajectory, expert: Trajectory, out_dir: str | Path, *, prefix: str, max_runs: int = 8
+) -> list[Path]:
+    """3-D trajectories policy vs expert (thesis Fig. 3.8) and states/commands over time for
+    the first run."""
+    out_dir = Path(out_dir)
+    n = min(max_runs, policy.batch_size)
+    pick = np.linspace(0, policy.batch_size - 1, n).round().astype(int)
+    fig = plt.figure(figsize=(10, 8))
+    ax = fig.add_subplot(projection="3d")
+    for k, i in enumerate(pick):
+        c = f"C{k % 10}"
+        ax.plot(
+            expert.states[i, :, 10],
+            expert.states[i, :, 9],
+            expert.states[i, :, 11],
+            "-",
+            color=c,
+            lw=1.0,
+        )
+        ax.plot(
+            policy.states[i, :, 10],
+            policy.states[i, :, 9],
+            policy.states[i, :, 11],
+            "--",
+            color=c,
+            lw=1.0,
+        )
+    ax.set_xlabel("east (ft)")
+    ax.set_ylabel("north (ft)")
+    ax.set_zlabel("altitude (ft)")
+    ax.set_title("Split-S: expert (solid) vs learned pilot (dashed) (thesis Fig. 3.8)")
+    paths = [_save(fig, out_dir / f"{prefix}_trajectories_3d.png")]
+
+    i = int(pick[0])
+    t = policy.time_s
+    fig, axes = plt.subplots(4, 3, figsize=(13, 11), sharex=True)
+    panels = [
+        ("vt", 1.0, "Vt (ft/s)"),
+        ("alpha", 57.2958, "alpha (deg)"),
+        ("phi", 57.2958, "phi (deg)"),
+        ("theta", 57.2958, "theta (deg)"),
+        ("p", 57.2958, "P (deg/s)"),
+        ("q", 57.2958, "Q (deg/s)"),
+        ("r", 57.2958, "R (deg/s)"),
+        ("h", 1.0, "altitude (ft)"),
+    ]
+    flat = axes.ravel()
+    for ax, (name, sc, lab) in zip(flat, panels):
+        ax.plot(t, expert.state(name)[i] * sc, label="expert")
+        ax.plot(t, policy.state(name)[i] * sc, "--", label="learned")
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    for j, lab in enumerate(("throttle", "elevator (deg)", "aileron (deg)", "rudder (deg)")):
+        ax = flat[8 + j]
+        ax.plot(t, expert.commands[i, :, j], label="expert")
+        ax.plot(t, policy.commands[i, :, j], "--", label="learned")
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    flat[0].legend()
+    tp = policy.meta["trim_points"][i]
+    fig.suptitle(
+        f"Expert vs learned pilot from {tp['speed_fps']:.0f} ft/s, {tp['altitude_ft']:.0f} ft"
+    )
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / f"{prefix}_states_commands.png"))
     return paths

@@ -146,8 +146,9 @@ def assess_split_s(
     psi = np.unwrap(states[:, 5])
     dpsi = abs(math.degrees(psi[-1] - psi[0]))
     out["heading_change_deg"] = {
-        "value": dpsi, "ok": abs(dpsi - c.heading_change_deg) <= c.heading_tol_deg,
-    }  # fmt: skip
+        "value": dpsi,
+        "ok": abs(dpsi - c.heading_change_deg) <= c.heading_tol_deg,
+    }
     fin = states[-1]
     phi_f = math.degrees(math.atan2(math.sin(fin[3]), math.cos(fin[3])))
     out["final_phi_deg"] = {"value": phi_f, "ok": abs(phi_f) <= c.final_phi_deg}

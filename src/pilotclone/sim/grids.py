@@ -12,6 +12,12 @@ GRIDS: dict[str, tuple[np.ndarray, np.ndarray]] = {
     "thesis56": (_SPEEDS, np.linspace(10000.0, 20000.0, 8)),
     # altitude step 500 ft: 7 x 21 = 147 runs
     "thesis147": (_SPEEDS, np.arange(10000.0, 20000.0 + 1e-9, 500.0)),
+    # points the thesis56 training never saw: speed and altitude midpoints of thesis56, and a
+    # ring slightly outside it (575 / 925 ft/s, 9,500 / 20,500 ft): 8 x 9 = 72 runs
+    "heldout72": (
+        np.r_[575.0, np.arange(625.0, 875.0 + 1e-9, 50.0), 925.0],
+        np.r_[9500.0, np.linspace(10000.0, 20000.0, 8)[:-1] + 10000.0 / 14.0, 20500.0],
+    ),
 }
 
 

@@ -15,6 +15,33 @@ SAMPLE_DT_S = 0.04
 SUBSTEPS = 4
 
 
+def _advance(
+    aircraft: Aircraft,
+    cmd: np.ndarray,
+    dt: float,
+    substeps: int,
+    alive: np.ndarray,
+    x0: np.ndarray,
+    u0: np.ndarray,
+) -> np.ndarray:
+    """Hold ``cmd`` for ``substeps`` steps. A run that diverges ends (``alive`` cleared; its
+    samples stay NaN) and sits at its trim point from then on; the others go on from the state
+    they had at the start of this sample, so one departing aircraft never stops the batch."""
+    start_x, start_u = np.array(aircraft.state), np.array(aircraft.controls)
+    for _ in range(alive.size + 1):
+        c = np.where(alive[:, None], cmd, u0)
+        try:
+            for _ in range(substeps):
+                x = np.array(aircraft.step(c, dt))
+            return x
+        except SimulationDivergedError as e:
+            alive[e.rows] = False
+            xs, us = start_x.copy(), start_u.copy()
+            xs[~alive], us[~alive] = x0[~alive], u0[~alive]
+            aircraft.reset(xs, us)
+    raise AssertionError("unreachable: every run has been marked diverged")
+
+
 def rollout(
     aircraft: Aircraft,
     pilot: Pilot,
@@ -57,19 +84,7 @@ def rollout(
         phases[alive, i] = pilot.phase[alive]
         if i == n_samples - 1:
             break
-        cmd = np.where(alive[:, None], cmd, u0)
-        try:
-            for _ in range(substeps):
-                x = np.array(aircraft.step(cmd, dt))
-        except SimulationDivergedError as e:
-            # the diverged runs end here (their samples stay NaN); the others restart from
-            # their last state, and the dead rows sit at their trim point from now on
-            alive[e.rows] = False
-            xs, us = np.array(aircraft.state), np.array(aircraft.controls)
-            xs[~alive], us[~alive] = x0[~alive], u0[~alive]
-            aircraft.reset(xs, us)
-            for _ in range(substeps):
-                x = np.array(aircraft.step(np.where(alive[:, None], cmd, u0), dt))
+        x = _advance(aircraft, cmd, dt, substeps, alive, x0, u0)
         u = np.array(aircraft.controls)
     return Trajectory(
         time_s=np.arange(n_samples) * sample_dt_s,

@@ -217,9 +217,22 @@ def rigid_body(
     """
     phi, theta, psi = x[3], x[4], x[5]
     rigid_body_trig(
-        x, fx, fy, fz, roll, pitch, yaw, heng, out, math.sin(phi), math.cos(phi),
-        math.sin(theta), math.cos(theta), math.sin(psi), math.cos(psi),
-    )  # fmt: skip
+        x,
+        fx,
+        fy,
+        fz,
+        roll,
+        pitch,
+        yaw,
+        heng,
+        out,
+        math.sin(phi),
+        math.cos(phi),
+        math.sin(theta),
+        math.cos(theta),
+        math.sin(psi),
+        math.cos(psi),
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -292,16 +305,32 @@ def xdot(x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray) -> float:
     """
     phi, theta, psi = x[3], x[4], x[5]
     return xdot_trig(
-        x, u, xcg, out, math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
-        math.sin(psi), math.cos(psi),
-    )  # fmt: skip
+        x,
+        u,
+        xcg,
+        out,
+        math.sin(phi),
+        math.cos(phi),
+        math.sin(theta),
+        math.cos(theta),
+        math.sin(psi),
+        math.cos(psi),
+    )
 
 
 @njit(cache=True, error_model="numpy")
 def xdot_trig(
-    x: np.ndarray, u: np.ndarray, xcg: float, out: np.ndarray,
-    sph: float, cph: float, sth: float, cth: float, spsi: float, cpsi: float,
-) -> float:  # fmt: skip
+    x: np.ndarray,
+    u: np.ndarray,
+    xcg: float,
+    out: np.ndarray,
+    sph: float,
+    cph: float,
+    sth: float,
+    cth: float,
+    spsi: float,
+    cpsi: float,
+) -> float:
     """:func:`xdot` with the attitude's sines and cosines given."""
     vt, h, pw = x[0], x[11], x[12]
     mach, qbar = atmosphere(vt, h)
@@ -312,9 +341,22 @@ def xdot_trig(
     )
     qs = qbar * d.S_FT2
     rigid_body_trig(
-        x, qs * cx + t, qs * cy, qs * cz, qs * d.B_FT * cl, qs * d.CBAR_FT * cm, qs * d.B_FT * cn,
-        d.HENG, out, sph, cph, sth, cth, spsi, cpsi,
-    )  # fmt: skip
+        x,
+        qs * cx + t,
+        qs * cy,
+        qs * cz,
+        qs * d.B_FT * cl,
+        qs * d.CBAR_FT * cm,
+        qs * d.B_FT * cn,
+        d.HENG,
+        out,
+        sph,
+        cph,
+        sth,
+        cth,
+        spsi,
+        cpsi,
+    )
     return -qs * cz / d.WEIGHT_LB
 
 
@@ -347,9 +389,14 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 @njit(cache=True, error_model="numpy")
 def _actuator_rates(
-    pos: np.ndarray, cmd: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate: np.ndarray,
-    inv_tau: float, out: np.ndarray,
-) -> None:  # fmt: skip
+    pos: np.ndarray,
+    cmd: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    rate: np.ndarray,
+    inv_tau: float,
+    out: np.ndarray,
+) -> None:
     """Surface rates (deg/s) of the three rate-limited first-order lags (indices 1..3)."""
     for j in range(1, 4):
         target = _clip(cmd[j], lo[j], hi[j])
@@ -490,9 +537,22 @@ def rk4_batch_serial(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_out
     k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 8)), np.empty((b, 13)), np.empty((b, 8))
     for i in range(b):
         nz[i] = rk4_one(
-            x[i], act[i], cmd[i], dt, xcg, lo, hi, rate, inv_tau, x_out[i], act_out[i],
-            k[i], ka[i], xs[i], us[i],
-        )  # fmt: skip
+            x[i],
+            act[i],
+            cmd[i],
+            dt,
+            xcg,
+            lo,
+            hi,
+            rate,
+            inv_tau,
+            x_out[i],
+            act_out[i],
+            k[i],
+            ka[i],
+            xs[i],
+            us[i],
+        )
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -502,9 +562,22 @@ def rk4_batch_parallel(x, act, cmd, dt, xcg, lo, hi, rate, inv_tau, x_out, act_o
     k, ka, xs, us = np.empty((b, 4, 13)), np.empty((b, 4, 8)), np.empty((b, 13)), np.empty((b, 8))
     for i in prange(b):
         nz[i] = rk4_one(
-            x[i], act[i], cmd[i], dt, xcg, lo, hi, rate, inv_tau, x_out[i], act_out[i],
-            k[i], ka[i], xs[i], us[i],
-        )  # fmt: skip
+            x[i],
+            act[i],
+            cmd[i],
+            dt,
+            xcg,
+            lo,
+            hi,
+            rate,
+            inv_tau,
+            x_out[i],
+            act_out[i],
+            k[i],
+            ka[i],
+            xs[i],
+            us[i],
+        )
 
 
 @njit(cache=True, error_model="numpy")

@@ -165,9 +165,19 @@ class F16:
         act_new = np.empty_like(self._act)
         kern = k.rk4_batch_parallel if x.shape[0] >= PARALLEL_MIN_BATCH else k.rk4_batch_serial
         kern(
-            x, self._act, cmd, float(dt), self.xcg, self._lo, self._hi, self._rate,
-            1.0 / self.actuator_time_constant_s, x_new, act_new, self._nz,
-        )  # fmt: skip
+            x,
+            self._act,
+            cmd,
+            float(dt),
+            self.xcg,
+            self._lo,
+            self._hi,
+            self._rate,
+            1.0 / self.actuator_time_constant_s,
+            x_new,
+            act_new,
+            self._nz,
+        )
         if not math.isfinite(x_new.sum()):
             bad = np.flatnonzero(~np.isfinite(x_new).all(axis=1))
             if bad.size:
@@ -236,9 +246,13 @@ class F16:
         Raises :class:`TrimError` outside the data range or when the cost stays above ``tol``.
         """
         return self.trim_batch(
-            [speed_fps], [altitude_ft], gamma_rad=gamma_rad, turn_rate_rps=turn_rate_rps,
-            pullup_rate_rps=pullup_rate_rps, tol=tol,
-        )[0]  # fmt: skip
+            [speed_fps],
+            [altitude_ft],
+            gamma_rad=gamma_rad,
+            turn_rate_rps=turn_rate_rps,
+            pullup_rate_rps=pullup_rate_rps,
+            tol=tol,
+        )[0]
 
     def trim_grid(
         self, speeds_fps: Sequence[float], altitudes_ft: Sequence[float], **kwargs: float
@@ -284,10 +298,17 @@ class F16:
             high=np.array([1.0, lim.high[1], a_hi, lim.high[2], lim.high[3], b_hi]),
         )
         sol = solve_trim(
-            self.derivatives, self.engine_power, vt=vt, h=h, gamma=gamma_rad * full,
-            turn_rate=turn_rate_rps * full, pullup_rate=pullup_rate_rps * full, z0=z0,
-            bounds=bounds, tol=tol,
-        )  # fmt: skip
+            self.derivatives,
+            self.engine_power,
+            vt=vt,
+            h=h,
+            gamma=gamma_rad * full,
+            turn_rate=turn_rate_rps * full,
+            pullup_rate=pullup_rate_rps * full,
+            z0=z0,
+            bounds=bounds,
+            tol=tol,
+        )
         names = ("throttle", "elevator", "alpha", "aileron", "rudder", "beta")
         out: list[TrimPoint] = []
         for i in range(n):

@@ -1,0 +1,155 @@
+"""Closed-loop evaluation of a learned pilot against the expert from the same trim points."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pilotclone.aircraft import get_aircraft
+from pilotclone.control import NDIRateController
+from pilotclone.maneuvers import SplitS, assess_split_s
+from pilotclone.policy.checkpoint import PolicyCheckpoint
+from pilotclone.policy.runtime import PolicyPilot
+from pilotclone.sim.expert import ExpertPilot
+from pilotclone.sim.rollout import rollout
+from pilotclone.sim.trajectory import Trajectory
+
+#: A learned pilot has departed from the expert once its attitude differs by more than this...
+DEPARTURE_ATTITUDE_DEG = 30.0
+#: ...or its body rates by more than this, or its state stops being finite.
+DEPARTURE_RATE_DPS = 60.0
+
+
+def _wrap_deg(a: np.ndarray) -> np.ndarray:
+    return np.degrees(np.angle(np.exp(1j * a)))
+
+
+def attitude_error_deg(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+    """Rotation angle (deg) between two attitudes given as 3-2-1 Euler angles (..., 3): free of
+    the Euler flips at theta = +-90 deg that make per-angle differences jump by 180 deg."""
+
+    def quat(e: np.ndarray) -> np.ndarray:
+        cf, sf = np.cos(e[..., 0] / 2), np.sin(e[..., 0] / 2)
+        ct, st = np.cos(e[..., 1] / 2), np.sin(e[..., 1] / 2)
+        cp, sp = np.cos(e[..., 2] / 2), np.sin(e[..., 2] / 2)
+        return np.stack(
+            [
+                cf * ct * cp + sf * st * sp,
+                sf * ct * cp - cf * st * sp,
+                cf * st * cp + sf * ct * sp,
+                cf * ct * sp - sf * st * cp,
+            ],
+            axis=-1,
+        )
+
+    dot = np.abs(np.sum(quat(e1) * quat(e2), axis=-1))
+    return np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+
+
+def compare_runs(policy: Trajectory, expert: Trajectory, limits) -> list[dict[str, Any]]:
+    """Distance of each policy run to the expert run from the same trim point."""
+    out = []
+    t = policy.time_s
+    for i in range(policy.batch_size):
+        xp, xe = policy.states[i], expert.states[i]
+        ok = np.isfinite(xp).all(axis=1)
+        n_ok = int(ok.sum())
+        dpos = np.linalg.norm((xp[:, [9, 10, 11]] - xe[:, [9, 10, 11]])[ok], axis=1)
+        datt = _wrap_deg(xp[:, 3:6] - xe[:, 3:6])[ok]
+        with np.errstate(invalid="ignore"):
+            att = attitude_error_deg(xp[:, 3:6], xe[:, 3:6])
+        drate = np.degrees(xp[:, 6:9] - xe[:, 6:9])[ok]
+        cp = limits.normalise(policy.commands[i])[ok]
+        ce = limits.normalise(expert.commands[i])[ok]
+        with np.errstate(invalid="ignore"):
+            depart = (
+                ~ok
+                | (att > DEPARTURE_ATTITUDE_DEG)
+                | (np.abs(np.degrees(xp[:, 6:9] - xe[:, 6:9])) > DEPARTURE_RATE_DPS).any(axis=1)
+            )
+        first = int(np.argmax(depart)) if depart.any() else None
+        loss_p = float(xp[0, 11] - np.nanmin(xp[:, 11]))
+        loss_e = float(xe[0, 11] - np.nanmin(xe[:, 11]))
+        out.append(
+            {
+                "position_rmse_ft": float(np.sqrt(np.mean(dpos**2))) if n_ok else math.nan,
+                "euler_rmse_deg": float(np.sqrt(np.mean(datt**2))) if n_ok else math.nan,
+                "attitude_rmse_deg": float(np.sqrt(np.mean(att[ok] ** 2))) if n_ok else math.nan,
+                "rate_rmse_dps": float(np.sqrt(np.mean(drate**2))) if n_ok else math.nan,
+                "command_rmse": float(np.sqrt(np.mean((cp - ce) ** 2))) if n_ok else math.nan,
+                "command_rmse_per_actuator": np.sqrt(np.mean((cp - ce) ** 2, axis=0)).tolist(),
+                "altitude_loss_ft": loss_p,
+                "expert_altitude_loss_ft": loss_e,
+                "altitude_loss_difference_ft": loss_p - loss_e,
+                "departure_time_s": None if first is None else float(t[first]),
+                "diverged": bool(not ok.all()),
+            }
+        )
+    return out
+
+
+def evaluate_policy(
+    ckpt: PolicyCheckpoint,
+    speeds_fps: list[float],
+    altitudes_ft: list[float],
+    *,
+    aircraft: str = "f16",
+    xcg: float = 0.35,
+) -> tuple[dict[str, Any], Trajectory, Trajectory]:
+    """Fly the policy and the guided expert from the same trim points; the report and both
+    trajectories."""
+    ac = get_aircraft(aircraft, xcg=xcg)
+    pts = ac.trim_batch(speeds_fps, altitudes_ft, strict=False)
+    skipped = [
+        {"speed_fps": s, "altitude_ft": a}
+        for s, a, p in zip(speeds_fps, altitudes_ft, pts)
+        if p is None
+    ]
+    trims = [p for p in pts if p is not None]
+    expert = rollout(ac, ExpertPilot(NDIRateController(ac), SplitS()), trims, maneuver="split-s")
+    pilot = PolicyPilot.for_aircraft(ckpt, ac)
+    flown = rollout(ac, pilot, trims, maneuver="split-s")
+    dist = compare_runs(flown, expert, ac.control_limits)
+    runs = []
+    for i, tp in enumerate(trims):
+        finished = bool(np.isfinite(flown.states[i]).all())
+        v = assess_split_s(flown.time_s, flown.states[i], flown.load_factor[i], finished)
+        ve = assess_split_s(
+            expert.time_s, expert.states[i], expert.load_factor[i], bool(expert.meta["finished"][i])
+        )
+        runs.append(
+            {
+                "speed_fps": tp.speed_fps,
+                "altitude_ft": tp.altitude_ft,
+                "success": v.success,
+                "failed": v.failed(),
+                "criteria": v.criteria,
+                "expert_success": ve.success,
+                **dist[i],
+            }
+        )
+    ok = [r["success"] for r in runs]
+    report = {
+        "success_rate": float(np.mean(ok)) if ok else 0.0,
+        "expert_success_rate": float(np.mean([r["expert_success"] for r in runs])) if runs else 0.0,
+        "n_runs": len(runs),
+        "skipped_points": skipped,
+        "mean_position_rmse_ft": float(np.nanmean([r["position_rmse_ft"] for r in runs])),
+        "mean_euler_rmse_deg": float(np.nanmean([r["euler_rmse_deg"] for r in runs])),
+        "mean_attitude_rmse_deg": float(np.nanmean([r["attitude_rmse_deg"] for r in runs])),
+        "mean_rate_rmse_dps": float(np.nanmean([r["rate_rmse_dps"] for r in runs])),
+        "mean_command_rmse": float(np.nanmean([r["command_rmse"] for r in runs])),
+        "departed_runs": int(sum(r["departure_time_s"] is not None for r in runs)),
+        "runs": runs,
+    }
+    return report, flown, expert
+
+
+def open_loop_test_mse(run_dir: Path) -> dict[str, Any] | None:
+    """The test-split MSE per actuator a training run recorded, if any."""
+    p = run_dir / "test_metrics.json"
+    return json.loads(p.read_text()) if p.is_file() else None

@@ -1,0 +1,1 @@
+"""Learning layer: behaviour cloning (and, later, the DAgger family and transfer)."""

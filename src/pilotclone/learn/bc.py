@@ -1,0 +1,319 @@
+"""Behaviour cloning of the expert by the composite LSTM autoencoder.
+
+Layout of a training run folder (``--out``)::
+
+    OUT/config.json               the PolicyConfig and the data it was trained on
+    OUT/checkpoints/last.pt       after every epoch (atomic), with optimiser and RNG state
+    OUT/checkpoints/best.pt       the lowest validation loss so far (atomic); what flies
+    OUT/metrics.jsonl             one line per epoch: losses, per-actuator MSE, seconds
+    OUT/split.json                run ids of the train / validation / test split
+    OUT/figures/mse_per_actuator.png
+
+Loss = prediction MSE + ``recon_weight`` x reconstruction MSE (windows reversed), Adam,
+early stopping on validation loss with ``patience`` epochs. Seeded; on CPU a resumed run ends
+where an uninterrupted one ends.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pilotclone.aircraft.base import ControlLimits
+from pilotclone.data.features import feature_names
+from pilotclone.data.windows import (
+    ACTUATORS,
+    MinMaxScaler,
+    Runs,
+    load_runs,
+    padded,
+    split_runs,
+    window_index,
+)
+from pilotclone.errors import PilotcloneError
+from pilotclone.policy.checkpoint import (
+    CheckpointError,
+    PolicyCheckpoint,
+    read_blob,
+    save_checkpoint,
+)
+from pilotclone.policy.model import CompositeLSTMAutoencoder, PolicyConfig
+
+
+class TrainingError(PilotcloneError, ValueError):
+    """Training cannot start or resume: names what is wrong."""
+
+
+@dataclass
+class WindowSet:
+    """Windows of a set of runs without copying: the padded features (N_rows, F) as a tensor,
+    window starts (N,), and targets (N, 4)."""
+
+    data: torch.Tensor
+    starts: torch.Tensor
+    targets: torch.Tensor
+    window: int
+
+    @classmethod
+    def build(cls, runs: Runs, scaler: MinMaxScaler, window: int) -> WindowSet:
+        f = padded(scaler.transform(runs.features), window)
+        data = torch.from_numpy(f.reshape(-1, f.shape[-1]).astype(np.float32))
+        starts = torch.from_numpy(window_index(runs.n_runs, runs.features.shape[1], window))
+        targets = torch.from_numpy(runs.targets.reshape(-1, 4).astype(np.float32))
+        return cls(data, starts, targets, window)
+
+    def __len__(self) -> int:
+        return int(self.starts.numel())
+
+    def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        rows = self.starts[idx][:, None] + torch.arange(self.window)[None, :]
+        return self.data[rows], self.targets[idx]
+
+
+def _losses(model: CompositeLSTMAutoencoder, x: torch.Tensor, y: torch.Tensor, w: float):
+    pred, rec = model(x)
+    per_act = ((pred - y) ** 2).mean(dim=0)
+    recon = ((rec - torch.flip(x, dims=[1])) ** 2).mean()
+    return per_act.mean() + w * recon, per_act, recon
+
+
+def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: PolicyConfig) -> dict:
+    """Mean losses over a window set (no gradients)."""
+    model.eval()
+    tot = torch.zeros(4, dtype=torch.float64)
+    rec_tot, n = 0.0, 0
+    with torch.no_grad():
+        for s in range(0, len(ws), 2048):
+            idx = torch.arange(s, min(s + 2048, len(ws)))
+            x, y = ws.batch(idx)
+            _, per_act, recon = _losses(model, x, y, cfg.recon_weight)
+            tot += per_act.double() * len(idx)
+            rec_tot += float(recon) * len(idx)
+            n += len(idx)
+    per = (tot / n).tolist()
+    return {
+        "loss": float(np.mean(per)) + cfg.recon_weight * rec_tot / n,
+        "mse": dict(zip(ACTUATORS, per)),
+        "recon": rec_tot / n,
+    }
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+@dataclass
+class TrainResult:
+    out: Path
+    epochs: int
+    best_epoch: int
+    best_val_loss: float
+    initial_val_loss: float
+    test: dict
+    excluded_failed: int
+    seconds: float
+
+
+def train(
+    data_dir: str | Path,
+    out: str | Path,
+    config: PolicyConfig,
+    limits: ControlLimits,
+    *,
+    resume: bool = False,
+    stop_after_epochs: int | None = None,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> TrainResult:
+    """Train on the demonstrations in ``data_dir``; write the run folder ``out``.
+
+    ``stop_after_epochs`` ends the call after that many epochs of this call (the run can be
+    resumed later); it is how tests interrupt a run.
+    """
+    t_start = time.perf_counter()
+    out = Path(out)
+    feature_names(config.feature_set)
+    runs = load_runs(data_dir, config.feature_set, limits)
+    excluded = 0
+    if not config.include_failed:
+        excluded = int((~runs.success).sum())
+        runs = runs.subset(np.flatnonzero(runs.success))
+    tr, va, te = split_runs(runs.n_runs, seed=config.split_seed)
+    train_runs, val_runs, test_runs = runs.subset(tr), runs.subset(va), runs.subset(te)
+    scaler = MinMaxScaler.fit(train_runs.features)
+    w = config.window
+    ws_tr = WindowSet.build(train_runs, scaler, w)
+    ws_va = WindowSet.build(val_runs, scaler, w)
+    ws_te = WindowSet.build(test_runs, scaler, w)
+
+    torch.manual_seed(config.seed)
+    model = CompositeLSTMAutoencoder(runs.features.shape[-1], config)
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    gen = torch.Generator().manual_seed(config.seed)
+    metrics_path = out / "metrics.jsonl"
+    ckpt_dir = out / "checkpoints"
+    epoch, best_val, best_epoch, bad_epochs = 0, float("inf"), 0, 0
+    initial_val = None
+    if resume:
+        last = ckpt_dir / "last.pt"
+        if not last.is_file():
+            raise TrainingError(f"{out}: nothing to resume (no checkpoints/last.pt)")
+        blob = read_blob(last)
+        if blob["config"] != config.to_dict():
+            raise TrainingError(
+                f"{out}: --resume with a different config; the run was trained with "
+                f"{blob['config']}"
+            )
+        model.load_state_dict(blob["state_dict"])
+        opt.load_state_dict(blob["optimizer"])
+        gen.set_state(blob["generator"])
+        torch.set_rng_state(blob["torch_rng"])
+        st = blob["train_state"]
+        epoch, best_val, best_epoch, bad_epochs = (
+            st["epoch"],
+            st["best_val"],
+            st["best_epoch"],
+            st["bad_epochs"],
+        )
+        initial_val = st["initial_val"]
+        lines = metrics_path.read_text().splitlines() if metrics_path.is_file() else []
+        _atomic_text(metrics_path, "".join(line + "\n" for line in lines[:epoch]))
+    else:
+        if (ckpt_dir / "last.pt").exists():
+            raise TrainingError(
+                f"{out}: already holds a training run; use --resume to continue it or choose "
+                "another --out"
+            )
+        out.mkdir(parents=True, exist_ok=True)
+        ckpt_dir.mkdir(parents=True, exist_ok=True)
+        _atomic_text(metrics_path, "")
+        split = {
+            "train": train_runs.run_ids.tolist(),
+            "validation": val_runs.run_ids.tolist(),
+            "test": test_runs.run_ids.tolist(),
+            "excluded_failed": excluded,
+        }
+        _atomic_text(out / "split.json", json.dumps(split, indent=1))
+        _atomic_text(
+            out / "config.json",
+            json.dumps(
+                {
+                    "config": config.to_dict(),
+                    "data": str(data_dir),
+                    "features": list(feature_names(config.feature_set)),
+                },
+                indent=1,
+            ),
+        )
+        initial_val = evaluate_windows(model, ws_va, config)["loss"]
+
+    training_meta = {
+        "data": str(data_dir),
+        "excluded_failed": excluded,
+        "n_train_runs": train_runs.n_runs,
+        "n_val_runs": val_runs.n_runs,
+        "n_test_runs": test_runs.n_runs,
+    }
+    done_this_call = 0
+    while epoch < config.max_epochs and bad_epochs < config.patience:
+        if stop_after_epochs is not None and done_this_call >= stop_after_epochs:
+            break
+        t0 = time.perf_counter()
+        model.train()
+        perm = torch.randperm(len(ws_tr), generator=gen)
+        tot = torch.zeros(4, dtype=torch.float64)
+        n = 0
+        for s in range(0, len(perm), config.batch_size):
+            idx = perm[s : s + config.batch_size]
+            x, y = ws_tr.batch(idx)
+            loss, per_act, _ = _losses(model, x, y, config.recon_weight)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tot += per_act.detach().double() * len(idx)
+            n += len(idx)
+        epoch += 1
+        done_this_call += 1
+        val = evaluate_windows(model, ws_va, config)
+        improved = val["loss"] < best_val
+        if improved:
+            best_val, best_epoch, bad_epochs = val["loss"], epoch, 0
+        else:
+            bad_epochs += 1
+        rec = {
+            "epoch": epoch,
+            "train_mse": dict(zip(ACTUATORS, (tot / n).tolist())),
+            "val_loss": val["loss"],
+            "val_mse": val["mse"],
+            "val_recon": val["recon"],
+            "seconds": time.perf_counter() - t0,
+        }
+        rec["train_loss"] = float(np.mean(list(rec["train_mse"].values())))
+        ck = PolicyCheckpoint(
+            config,
+            feature_names(config.feature_set),
+            scaler,
+            {k: v.clone() for k, v in model.state_dict().items()},
+            training={**training_meta, "epoch": epoch},
+        )
+        if improved:
+            save_checkpoint(ck, ckpt_dir / "best.pt", {"best_epoch": epoch})
+        state = {
+            "epoch": epoch,
+            "best_val": best_val,
+            "best_epoch": best_epoch,
+            "bad_epochs": bad_epochs,
+            "initial_val": initial_val,
+        }
+        save_checkpoint(
+            ck,
+            ckpt_dir / "last.pt",
+            {
+                "optimizer": opt.state_dict(),
+                "generator": gen.get_state(),
+                "torch_rng": torch.get_rng_state(),
+                "train_state": state,
+            },
+        )
+        with metrics_path.open("a") as fh:
+            fh.write(json.dumps(rec) + "\n")
+        if progress:
+            progress(epoch, config.max_epochs, rec)
+
+    best = read_blob(ckpt_dir / "best.pt")
+    model.load_state_dict(best["state_dict"])
+    test = evaluate_windows(model, ws_te, config)
+    _atomic_text(
+        out / "test_metrics.json",
+        json.dumps(
+            {"best_epoch": best_epoch, "test_runs": test_runs.run_ids.tolist(), **test}, indent=1
+        ),
+    )
+    return TrainResult(
+        out,
+        epoch,
+        best_epoch,
+        best_val,
+        float(initial_val),
+        test,
+        excluded,
+        time.perf_counter() - t_start,
+    )
+
+
+def read_metrics(out: str | Path) -> list[dict[str, Any]]:
+    p = Path(out) / "metrics.jsonl"
+    if not p.is_file():
+        raise CheckpointError(f"{out}: no metrics.jsonl")
+    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]

@@ -1,0 +1,109 @@
+"""Composite LSTM autoencoder (after Srivastava et al., 2015; thesis Sec. 3.1.2).
+
+An LSTM encoder reads the window (B, W, F); its last hidden state ``z`` (B, H) is the
+representation. A decoder LSTM, fed ``z`` at every step, reconstructs the window in reversed
+order (B, W, F) through a linear layer. The prediction branch, a stack of single-layer LSTMs
+run for one step from ``z`` and a dense head, emits the four commands normalised: throttle in
+0..1 (sigmoid), surfaces in -1..1 of their limits (tanh). Transfer learning trains only the
+last LSTM of the prediction branch and the head (``trainable_for_transfer``).
+
+The prediction branch runs one step, not W: at run time the cost per control step is the
+encoder's W steps alone (see ``benchmarks/bench_policy.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Sizes and training options of the learned pilot (validated on construction)."""
+
+    feature_set: str = "thesis18"
+    window: int = 50
+    hidden: int = 64
+    encoder_layers: int = 1
+    pred_hidden: int = 64
+    pred_layers: int = 2
+    recon_weight: float = 0.1
+    lr: float = 1e-3
+    batch_size: int = 256
+    max_epochs: int = 60
+    patience: int = 6
+    seed: int = 0
+    split_seed: int = 0
+    include_failed: bool = False
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "window",
+            "hidden",
+            "encoder_layers",
+            "pred_hidden",
+            "pred_layers",
+            "batch_size",
+            "max_epochs",
+            "patience",
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"PolicyConfig.{name} must be an integer >= 1, got {v!r}")
+        if not self.recon_weight >= 0 or not self.lr > 0:
+            raise ValueError("PolicyConfig: recon_weight must be >= 0 and lr > 0")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class CompositeLSTMAutoencoder(nn.Module):
+    def __init__(self, n_features: int, config: PolicyConfig) -> None:
+        super().__init__()
+        c = config
+        self.n_features = n_features
+        self.window = c.window
+        self.encoder = nn.LSTM(n_features, c.hidden, c.encoder_layers, batch_first=True)
+        self.decoder = nn.LSTM(c.hidden, c.hidden, 1, batch_first=True)
+        self.reconstruct_head = nn.Linear(c.hidden, n_features)
+        sizes = [c.hidden] + [c.pred_hidden] * c.pred_layers
+        self.predictor = nn.ModuleList(
+            nn.LSTM(sizes[i], sizes[i + 1], 1, batch_first=True) for i in range(c.pred_layers)
+        )
+        self.head = nn.Linear(c.pred_hidden, 4)
+
+    def encode(self, x: torch.Tensor) -> torch.Tensor:
+        _, (h, _) = self.encoder(x)
+        return h[-1]
+
+    def predict_from(self, z: torch.Tensor) -> torch.Tensor:
+        y = z[:, None, :]
+        for lstm in self.predictor:
+            y, _ = lstm(y)
+        raw = self.head(y[:, -1])
+        return torch.cat([torch.sigmoid(raw[:, :1]), torch.tanh(raw[:, 1:])], dim=1)
+
+    def reconstruct(self, z: torch.Tensor, length: int) -> torch.Tensor:
+        y, _ = self.decoder(z[:, None, :].expand(-1, length, -1))
+        return self.reconstruct_head(y)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Commands (B, 4) and the reversed-window reconstruction (B, W, F) of windows x."""
+        z = self.encode(x)
+        return self.predict_from(z), self.reconstruct(z, x.shape[1])
+
+    def act(self, x: torch.Tensor) -> torch.Tensor:
+        """Commands only (no reconstruction): what flies."""
+        return self.predict_from(self.encode(x))
+
+    def trainable_for_transfer(self) -> list[nn.Parameter]:
+        """Freeze all but the prediction branch's last LSTM and the dense head; return those."""
+        for p in self.parameters():
+            p.requires_grad_(False)
+        keep = [*self.predictor[-1].parameters(), *self.head.parameters()]
+        for p in keep:
+            p.requires_grad_(True)
+        return keep

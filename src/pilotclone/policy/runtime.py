@@ -1,0 +1,114 @@
+"""The learned pilot at run time: batched, stateful rolling window, one forward pass per step.
+
+At ``reset`` each aircraft's window is filled with the features of its trim state (time 0),
+exactly as training pads each run. Each ``act`` computes the features of the current state and
+the controls actually applied, shifts them into the window, and runs the encoder and the
+prediction branch for the whole batch under ``torch.inference_mode``. Commands come back in
+the aircraft's units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from pilotclone.aircraft.base import Array, ControlLimits, TrimPoint
+from pilotclone.data.features import compute_features, continuous_angle
+from pilotclone.policy.checkpoint import PolicyCheckpoint
+
+
+class PolicyPilot:
+    """Pilot protocol over a trained :class:`CompositeLSTMAutoencoder`."""
+
+    name = "policy"
+
+    def __init__(
+        self,
+        ckpt: PolicyCheckpoint,
+        limits: ControlLimits,
+        *,
+        threads: int | None = None,
+        load_factor_fn=None,
+    ) -> None:
+        self.ckpt = ckpt
+        self.model = ckpt.build()
+        self.limits = limits
+        self.feature_set = ckpt.config.feature_set
+        self.window = ckpt.config.window
+        self.scaler = ckpt.scaler
+        self.threads = threads
+        self._load_factor_fn = load_factor_fn
+        self._buf = np.zeros((0, self.window, len(ckpt.features)), dtype=np.float32)
+        self._x0 = np.zeros((0, 13))
+        self._phi = np.zeros(0)
+        self._psi = np.zeros(0)
+        self._b = 0
+
+    def reset(self, trims: list[TrimPoint]) -> None:
+        x0 = np.stack([tp.state for tp in trims])
+        u0 = np.stack([tp.controls for tp in trims])
+        self._b = x0.shape[0]
+        self._x0 = x0.copy()
+        self._phi, self._psi = x0[:, 3].copy(), x0[:, 5].copy()
+        f0 = self._features(0.0, x0, u0, self._load_factor(x0))
+        self._buf = np.repeat(f0[:, None, :], self.window, axis=1).astype(np.float32)
+
+    @classmethod
+    def for_aircraft(cls, ckpt: PolicyCheckpoint, aircraft, **kwargs) -> PolicyPilot:
+        """The pilot for an aircraft object: its limits, and its load factor as the ``an``
+        feature (an external simulator passes ``limits`` and ``load_factor_fn`` instead)."""
+        return cls(
+            ckpt, aircraft.control_limits, load_factor_fn=lambda: aircraft.load_factor, **kwargs
+        )
+
+    def _load_factor(self, x: Array) -> Array:
+        if self._load_factor_fn is not None:
+            return np.asarray(self._load_factor_fn(), dtype=np.float64)
+        return np.cos(x[:, 4]) * np.cos(x[:, 3])  # steady-flight value when none is given
+
+    def set_load_factor(self, fn) -> None:
+        """Use ``fn()`` (B,) as the load factor, e.g. ``lambda: aircraft.load_factor``."""
+        self._load_factor_fn = fn
+
+    def _features(self, t: float, x: Array, u: Array, an: Array) -> Array:
+        xc = np.array(x, dtype=np.float64, copy=True)
+        xc[:, 3], xc[:, 5] = self._phi, self._psi
+        f = compute_features(self.feature_set, xc, self.limits.normalise(u), an, t, self._x0)
+        return self.scaler.transform(f)
+
+    def observe(self, t: float, x: Array, u: Array, an: Array) -> None:
+        """Shift the features of (t, x, u, an) into each aircraft's window."""
+        self._phi = continuous_angle(self._phi, x[:, 3])
+        self._psi = continuous_angle(self._psi, x[:, 5])
+        f = self._features(t, x, u, an).astype(np.float32)
+        self._buf[:, :-1] = self._buf[:, 1:]
+        self._buf[:, -1] = f
+
+    def forward_window(self) -> Array:
+        """Normalised commands (B, 4) for the current windows."""
+        if self.threads is not None:
+            torch.set_num_threads(self.threads)
+        with torch.inference_mode():
+            y = self.model.act(torch.from_numpy(self._buf))
+        return y.numpy().astype(np.float64)
+
+    def act(self, t: float, x: Array, u: Array) -> Array:
+        if t > 0.0:
+            self.observe(t, x, u, self._load_factor(x))
+        return self.limits.clip(self.limits.denormalise(self.forward_window()))
+
+    @property
+    def windows(self) -> Array:
+        return self._buf
+
+    @property
+    def reference_rates(self) -> Array:
+        return np.full((self._b, 3), np.nan)
+
+    @property
+    def phase(self) -> np.ndarray:
+        return np.full(self._b, -1, dtype=np.int8)
+
+    @property
+    def finished(self) -> np.ndarray:
+        return np.ones(self._b, dtype=bool)
