@@ -14,9 +14,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/pilotclone trim --speed 750 --altitude 15000
 	$(BIN)/pilotclone demos --out runs/default --grid thesis56
 	$(BIN)/pilotclone plot demos runs/default
+	rm -rf runs/default/train
+	$(BIN)/pilotclone train --data runs/default --out runs/default/train
+	$(BIN)/pilotclone evaluate --policy runs/default/train --save runs/default/evaluation
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -27,6 +29,7 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_demos.py
+	$(BIN)/python benchmarks/bench_policy.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

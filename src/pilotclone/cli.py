@@ -477,5 +477,21 @@ def bench_demos(
     typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_demos_benchmark(r))
 
 
+@bench_app.command("policy")
+def bench_policy(
+    policy: Annotated[Path | None, typer.Option(help="Use this checkpoint, train none.")] = None,
+    full: Annotated[bool, typer.Option(help="Train to early stop (minutes).")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Training time, per-step inference latency (1 thread) and closed-loop rollout time."""
+    from pilotclone.bench.policy import format_policy_benchmark, run_policy_benchmark
+
+    try:
+        r = run_policy_benchmark(policy=policy, full=full)
+    except PilotcloneError as e:
+        _fail(e)
+    typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_policy_benchmark(r))
+
+
 def main() -> None:  # pragma: no cover
     sys.exit(app())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import os
+import pickle
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -86,7 +87,14 @@ def read_blob(path: str | Path) -> dict[str, Any]:
     data = path.read_bytes()
     try:
         blob = torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
-    except (zipfile.BadZipFile, RuntimeError, EOFError, OSError, ValueError) as e:
+    except (
+        zipfile.BadZipFile,
+        pickle.UnpicklingError,
+        RuntimeError,
+        EOFError,
+        OSError,
+        ValueError,
+    ) as e:
         raise CheckpointError(
             f"{path}: truncated or not a pilotclone checkpoint ({type(e).__name__}: {e})"
         ) from None

@@ -2,8 +2,8 @@
 
 An LSTM encoder reads the window (B, W, F); its last hidden state ``z`` (B, H) is the
 representation. A decoder LSTM, fed ``z`` at every step, reconstructs the window in reversed
-order (B, W, F) through a linear layer. The prediction branch, a stack of single-layer LSTMs
-run for one step from ``z`` and a dense head, emits the four commands normalised: throttle in
+order (B, W, F) through a linear layer. The prediction branch, a stack of LSTM layers run
+for one step from ``z`` (cells from zero state) and a dense head, emits the four commands normalised: throttle in
 0..1 (sigmoid), surfaces in -1..1 of their limits (tanh). Transfer learning trains only the
 last LSTM of the prediction branch and the head (``trainable_for_transfer``).
 
@@ -70,8 +70,10 @@ class CompositeLSTMAutoencoder(nn.Module):
         self.decoder = nn.LSTM(c.hidden, c.hidden, 1, batch_first=True)
         self.reconstruct_head = nn.Linear(c.hidden, n_features)
         sizes = [c.hidden] + [c.pred_hidden] * c.pred_layers
+        # one step from zero state: an LSTM cell per layer (an nn.LSTM call for a single step
+        # costs several times more on the CPU, and this branch runs once per control step)
         self.predictor = nn.ModuleList(
-            nn.LSTM(sizes[i], sizes[i + 1], 1, batch_first=True) for i in range(c.pred_layers)
+            nn.LSTMCell(sizes[i], sizes[i + 1]) for i in range(c.pred_layers)
         )
         self.head = nn.Linear(c.pred_hidden, 4)
 
@@ -80,10 +82,10 @@ class CompositeLSTMAutoencoder(nn.Module):
         return h[-1]
 
     def predict_from(self, z: torch.Tensor) -> torch.Tensor:
-        y = z[:, None, :]
-        for lstm in self.predictor:
-            y, _ = lstm(y)
-        raw = self.head(y[:, -1])
+        y = z
+        for cell in self.predictor:
+            y, _ = cell(y)
+        raw = self.head(y)
         return torch.cat([torch.sigmoid(raw[:, :1]), torch.tanh(raw[:, 1:])], dim=1)
 
     def reconstruct(self, z: torch.Tensor, length: int) -> torch.Tensor:

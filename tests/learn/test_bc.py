@@ -1,0 +1,62 @@
+"""Behaviour cloning: loss goes down, resume is exact, failed runs are left out."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from pilotclone.aircraft import F16
+from pilotclone.learn.bc import TrainingError, read_metrics, train
+from pilotclone.policy import PolicyConfig, load_checkpoint
+
+CFG = PolicyConfig(window=10, hidden=16, pred_hidden=16, max_epochs=4, patience=10,
+                   batch_size=128, lr=3e-3)  # fmt: skip
+
+
+def test_training_lowers_validation_loss(small_demos: Path, tmp_path: Path) -> None:
+    res = train(small_demos, tmp_path / "r", CFG, F16().control_limits)
+    assert res.best_val_loss < 0.5 * res.initial_val_loss
+    m = read_metrics(tmp_path / "r")
+    assert [r["epoch"] for r in m] == [1, 2, 3, 4]
+    assert set(m[0]["val_mse"]) == {"throttle", "elevator", "aileron", "rudder"}
+    split = json.loads((tmp_path / "r" / "split.json").read_text())
+    assert not set(split["train"]) & set(split["validation"] + split["test"])
+    assert load_checkpoint(tmp_path / "r").config == CFG  # the run folder means its best
+    assert json.loads((tmp_path / "r" / "test_metrics.json").read_text())["mse"]["elevator"] > 0
+
+
+def test_resume_ends_where_uninterrupted_run_ends(small_demos: Path, tmp_path: Path) -> None:
+    lim = F16().control_limits
+    train(small_demos, tmp_path / "a", CFG, lim)
+    train(small_demos, tmp_path / "b", CFG, lim, stop_after_epochs=2)
+    assert len(read_metrics(tmp_path / "b")) == 2
+    train(small_demos, tmp_path / "b", CFG, lim, resume=True)
+    a = torch.load(tmp_path / "a" / "checkpoints" / "last.pt", weights_only=False)["state_dict"]
+    b = torch.load(tmp_path / "b" / "checkpoints" / "last.pt", weights_only=False)["state_dict"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert read_metrics(tmp_path / "a") == [
+        {**r, "seconds": m["seconds"]}
+        for r, m in zip(read_metrics(tmp_path / "b"), read_metrics(tmp_path / "a"))
+    ]
+
+
+def test_resume_and_overwrite_are_guarded(small_demos: Path, tmp_path: Path) -> None:
+    lim = F16().control_limits
+    with pytest.raises(TrainingError, match="nothing to resume"):
+        train(small_demos, tmp_path / "x", CFG, lim, resume=True)
+    train(small_demos, tmp_path / "y", CFG, lim, stop_after_epochs=1)
+    with pytest.raises(TrainingError, match="already holds a training run"):
+        train(small_demos, tmp_path / "y", CFG, lim)
+    with pytest.raises(TrainingError, match="different config"):
+        train(small_demos, tmp_path / "y", PolicyConfig(window=10, hidden=8), lim, resume=True)
+
+
+def test_failed_runs_are_left_out_and_counted(failing_demos: Path, tmp_path: Path) -> None:
+    res = train(failing_demos, tmp_path / "f", CFG, F16().control_limits, stop_after_epochs=1)
+    assert res.excluded_failed == 1
+    split = json.loads((tmp_path / "f" / "split.json").read_text())
+    assert split["excluded_failed"] == 1 and 3 not in split["train"] + split["validation"]
