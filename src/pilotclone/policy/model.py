@@ -4,8 +4,9 @@ An LSTM encoder reads the window (B, W, F); its last hidden state ``z`` (B, H) i
 representation. A decoder LSTM, fed ``z`` at every step, reconstructs the window in reversed
 order (B, W, F) through a linear layer. The prediction branch, a stack of LSTM layers run
 for one step from ``z`` (cells from zero state) and a dense head, emits the four commands
-normalised: throttle in 0..1 (sigmoid), surfaces in -1..1 of their limits (tanh). Transfer learning trains only the
-last LSTM of the prediction branch and the head (``trainable_for_transfer``).
+normalised: throttle in 0..1 (sigmoid), surfaces in -1..1 of their limits (tanh). Transfer
+learning trains only the last LSTM of the prediction branch and the head
+(``trainable_for_transfer``).
 
 The prediction branch runs one step, not W: at run time the cost per control step is the
 encoder's W steps alone (see ``benchmarks/bench_policy.py``).
