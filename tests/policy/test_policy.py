@@ -24,7 +24,7 @@ from pilotclone.policy.checkpoint import save_checkpoint
 CFG = PolicyConfig(window=12, hidden=16, pred_hidden=16, max_epochs=2)
 
 
-def _ckpt(runs, cfg: PolicyConfig = CFG) -> PolicyCheckpoint:  # noqa: ANN001
+def _ckpt(runs, cfg: PolicyConfig = CFG) -> PolicyCheckpoint:
     torch.manual_seed(0)
     model = CompositeLSTMAutoencoder(runs.features.shape[-1], cfg)
     feats = __import__("pilotclone.data.features", fromlist=["x"]).feature_names(cfg.feature_set)
