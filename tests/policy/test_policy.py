@@ -106,11 +106,11 @@ def test_checkpoint_round_trip_and_errors(small_demos: Path, tmp_path: Path) -> 
     blob = torch.load(p, weights_only=False)
     blob["features"] = [*blob["features"][:-1], "mach"]
     torch.save(blob, tmp_path / "feat.pt")
-    with pytest.raises(CheckpointError, match="trained on features .*'mach'"):
+    with pytest.raises(CheckpointError, match=r"trained on features .*'mach'"):
         load_checkpoint(tmp_path / "feat.pt")
     with pytest.raises(CheckpointError, match="trained on feature set 'thesis18'"):
         load_checkpoint(p, feature_set="invariant20")
-    with pytest.raises(CheckpointError, match="without checkpoints/best.pt"):
+    with pytest.raises(CheckpointError, match=r"without checkpoints/best\.pt"):
         load_checkpoint(tmp_path)
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
