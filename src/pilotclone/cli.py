@@ -442,14 +442,22 @@ def _evaluate_policy(
         )
     typer.echo(
         f"{'grid':10s} {'runs':>4s} {'policy ok':>9s} {'expert ok':>9s} {'departed':>8s} "
-        f"{'pos RMSE ft':>11s} {'att RMSE deg':>12s} {'rate RMSE dps':>13s} {'cmd RMSE':>8s}"
+        f"{'at (s)':>6s} {'pos RMSE ft':>11s} {'att RMSE deg':>12s} {'rate RMSE dps':>13s} "
+        f"{'cmd RMSE':>8s}   (medians over runs)"
     )
+
+    def fmt(v: float | None, spec: str) -> str:
+        return "-" if v is None else format(v, spec)
+
     for name, r in report["grids"].items():
         typer.echo(
             f"{name:10s} {r['n_runs']:4d} {r['success_rate']:9.0%} "
             f"{r['expert_success_rate']:9.0%} {r['departed_runs']:8d} "
-            f"{r['mean_position_rmse_ft']:11.0f} {r['mean_attitude_rmse_deg']:12.1f} "
-            f"{r['mean_rate_rmse_dps']:13.1f} {r['mean_command_rmse']:8.3f}"
+            f"{fmt(r['median_departure_time_s'], '6.1f'):>6s} "
+            f"{fmt(r['median_position_rmse_ft'], '11.0f'):>11s} "
+            f"{fmt(r['median_attitude_rmse_deg'], '12.1f'):>12s} "
+            f"{fmt(r['median_rate_rmse_dps'], '13.1f'):>13s} "
+            f"{fmt(r['median_command_rmse'], '8.3f'):>8s}"
         )
 
 

@@ -22,6 +22,23 @@ from pilotclone.sim.trajectory import Trajectory
 DEPARTURE_ATTITUDE_DEG = 30.0
 #: ...or its body rates by more than this, or its state stops being finite.
 DEPARTURE_RATE_DPS = 60.0
+#: Past these the model's numbers mean nothing (far outside its data); distances are taken
+#: over the samples before a run first leaves them, and the run counts as diverged.
+PHYSICAL_SPEED_FPS = (50.0, 3000.0)
+PHYSICAL_ALPHA_RAD = math.radians(90.0)
+
+
+def physical_samples(states: np.ndarray) -> np.ndarray:
+    """(T,) mask: True up to (not including) the first sample that is non-finite or outside
+    :data:`PHYSICAL_SPEED_FPS` / :data:`PHYSICAL_ALPHA_RAD`."""
+    with np.errstate(invalid="ignore"):
+        good = (
+            np.isfinite(states).all(axis=1)
+            & (states[:, 0] > PHYSICAL_SPEED_FPS[0])
+            & (states[:, 0] < PHYSICAL_SPEED_FPS[1])
+            & (np.abs(states[:, 1]) < PHYSICAL_ALPHA_RAD)
+        )
+    return np.cumprod(good).astype(bool)
 
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
@@ -56,7 +73,7 @@ def compare_runs(policy: Trajectory, expert: Trajectory, limits) -> list[dict[st
     t = policy.time_s
     for i in range(policy.batch_size):
         xp, xe = policy.states[i], expert.states[i]
-        ok = np.isfinite(xp).all(axis=1)
+        ok = physical_samples(xp) & np.isfinite(xe).all(axis=1)
         n_ok = int(ok.sum())
         dpos = np.linalg.norm((xp[:, [9, 10, 11]] - xe[:, [9, 10, 11]])[ok], axis=1)
         datt = _wrap_deg(xp[:, 3:6] - xe[:, 3:6])[ok]
@@ -72,7 +89,7 @@ def compare_runs(policy: Trajectory, expert: Trajectory, limits) -> list[dict[st
                 | (np.abs(np.degrees(xp[:, 6:9] - xe[:, 6:9])) > DEPARTURE_RATE_DPS).any(axis=1)
             )
         first = int(np.argmax(depart)) if depart.any() else None
-        loss_p = float(xp[0, 11] - np.nanmin(xp[:, 11]))
+        loss_p = float(xp[0, 11] - np.min(xp[ok, 11]))
         loss_e = float(xe[0, 11] - np.nanmin(xe[:, 11]))
         out.append(
             {
@@ -138,15 +155,22 @@ def evaluate_policy(
         "expert_success_rate": float(np.mean([r["expert_success"] for r in runs])) if runs else 0.0,
         "n_runs": len(runs),
         "skipped_points": skipped,
-        "mean_position_rmse_ft": float(np.nanmean([r["position_rmse_ft"] for r in runs])),
-        "mean_euler_rmse_deg": float(np.nanmean([r["euler_rmse_deg"] for r in runs])),
-        "mean_attitude_rmse_deg": float(np.nanmean([r["attitude_rmse_deg"] for r in runs])),
-        "mean_rate_rmse_dps": float(np.nanmean([r["rate_rmse_dps"] for r in runs])),
-        "mean_command_rmse": float(np.nanmean([r["command_rmse"] for r in runs])),
+        "median_position_rmse_ft": _median(runs, "position_rmse_ft"),
+        "median_euler_rmse_deg": _median(runs, "euler_rmse_deg"),
+        "median_attitude_rmse_deg": _median(runs, "attitude_rmse_deg"),
+        "median_rate_rmse_dps": _median(runs, "rate_rmse_dps"),
+        "median_command_rmse": _median(runs, "command_rmse"),
         "departed_runs": int(sum(r["departure_time_s"] is not None for r in runs)),
+        "median_departure_time_s": _median(runs, "departure_time_s"),
+        "diverged_runs": int(sum(r["diverged"] for r in runs)),
         "runs": runs,
     }
     return report, flown, expert
+
+
+def _median(runs: list[dict], key: str) -> float | None:
+    v = [r[key] for r in runs if r[key] is not None and np.isfinite(r[key])]
+    return float(np.median(v)) if v else None
 
 
 def open_loop_test_mse(run_dir: Path) -> dict[str, Any] | None:
