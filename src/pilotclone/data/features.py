@@ -117,4 +117,4 @@ def compute_features(
 def continuous_angle(previous: Array, wrapped: Array) -> Array:
     """Continue ``previous`` (continuous) by the wrapped step to ``wrapped``: the online
     equivalent of ``np.unwrap`` along time."""
-    return previous + np.angle(np.exp(1j * (wrapped - previous)))
+    return previous + (np.remainder(wrapped - previous + np.pi, 2.0 * np.pi) - np.pi)

@@ -36,6 +36,8 @@ class PolicyPilot:
         self.feature_set = ckpt.config.feature_set
         self.window = ckpt.config.window
         self.scaler = ckpt.scaler
+        span = np.where(self.scaler.high > self.scaler.low, self.scaler.high - self.scaler.low, 1.0)
+        self._lo, self._inv_span = self.scaler.low, 1.0 / span
         self.threads = threads
         self._load_factor_fn = load_factor_fn
         self._buf = np.zeros((0, self.window, len(ckpt.features)), dtype=np.float32)
@@ -74,7 +76,7 @@ class PolicyPilot:
         xc = np.array(x, dtype=np.float64, copy=True)
         xc[:, 3], xc[:, 5] = self._phi, self._psi
         f = compute_features(self.feature_set, xc, self.limits.normalise(u), an, t, self._x0)
-        return self.scaler.transform(f)
+        return (f - self._lo) * self._inv_span  # MinMaxScaler.transform, span precomputed
 
     def observe(self, t: float, x: Array, u: Array, an: Array) -> None:
         """Shift the features of (t, x, u, an) into each aircraft's window."""
@@ -86,7 +88,7 @@ class PolicyPilot:
 
     def forward_window(self) -> Array:
         """Normalised commands (B, 4) for the current windows."""
-        if self.threads is not None:
+        if self.threads is not None and torch.get_num_threads() != self.threads:
             torch.set_num_threads(self.threads)
         with torch.inference_mode():
             y = self.model.act(torch.from_numpy(self._buf))
