@@ -76,7 +76,7 @@ def test_default_profile_is_shipped_and_round_trips(tmp_path: Path) -> None:
         ("time_s,p_dps,q_dps,r_dps\n0,0,0,0\n1,0,abc,0\n", "line 3, column q_dps: 'abc'"),
         ("time_s,p_dps,q_dps,r_dps\n0,0,0,0\n1,0,0\n", "line 3 has 3 fields"),
         ("time_s,p_dps,q_dps,r_dps\n0,0,0,0\n0,0,0,0\n", "line 3, column time_s: times must"),
-        ("time_s,p_dps,q_dps,r_dps\n0,0,0,0\n", "at least 2 rows"),
+        ("time_s,p_dps,q_dps,r_dps\n0,0,0,0\n", "at least 2 rows after the header"),
     ],
 )
 def test_malformed_rate_csv_names_line_and_column(tmp_path: Path, text: str, msg: str) -> None:

@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
-import tempfile
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -33,6 +31,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from pilotclone.atomic import write_text_atomic
 from pilotclone.data.files import SCHEMA_VERSION, trajectory_table, write_table_atomic
 from pilotclone.errors import PilotcloneError, TrimError, UnknownNameError
 from pilotclone.sim.rollout import N_SAMPLES, SAMPLE_DT_S, SUBSTEPS
@@ -232,10 +231,7 @@ def write_demos(result: DemoResult, out: str | Path) -> tuple[Path, Path]:
         "skipped_points": result.skipped,
         "runs": result.runs,
     }
-    fd, tmp = tempfile.mkstemp(prefix=".manifest.", suffix=".tmp", dir=d)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(manifest, fh, indent=1, default=_json_default)
-    os.replace(tmp, d / "manifest.json")
+    write_text_atomic(d / "manifest.json", json.dumps(manifest, indent=1, default=_json_default))
     return data, d / "manifest.json"
 
 

@@ -7,8 +7,6 @@ and the run's metadata as JSON, so that pandas/polars read the file without this
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pilotclone.atomic import atomic_path
 from pilotclone.errors import PilotcloneError
 from pilotclone.sim.trajectory import Trajectory
 
@@ -90,14 +89,8 @@ def write_table_atomic(table: pa.Table, path: str | Path, meta: dict[str, Any]) 
         {"schema_version": SCHEMA_VERSION, **meta}, default=_json_default
     ).encode()
     table = table.replace_schema_metadata(md)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

@@ -53,11 +53,7 @@ def plot_states_and_controls(traj: Trajectory, path: str | Path, *, title: str =
         ax.set_xlabel("time (s)")
     fig.suptitle(title or f"{traj.meta.get('aircraft', '')} {traj.meta.get('maneuver', '')}")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return _save(fig, path)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:

@@ -17,8 +17,6 @@ where an uninterrupted one ends.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,6 +27,7 @@ import numpy as np
 import torch
 
 from pilotclone.aircraft.base import ControlLimits
+from pilotclone.atomic import write_text_atomic
 from pilotclone.data.features import feature_names
 from pilotclone.data.windows import (
     ACTUATORS,
@@ -107,13 +106,6 @@ def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: Policy
     }
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 @dataclass
 class TrainResult:
     out: Path
@@ -188,7 +180,7 @@ def train(
         )
         initial_val = st["initial_val"]
         lines = metrics_path.read_text().splitlines() if metrics_path.is_file() else []
-        _atomic_text(metrics_path, "".join(line + "\n" for line in lines[:epoch]))
+        write_text_atomic(metrics_path, "".join(line + "\n" for line in lines[:epoch]))
     else:
         if (ckpt_dir / "last.pt").exists():
             raise TrainingError(
@@ -197,15 +189,15 @@ def train(
             )
         out.mkdir(parents=True, exist_ok=True)
         ckpt_dir.mkdir(parents=True, exist_ok=True)
-        _atomic_text(metrics_path, "")
+        write_text_atomic(metrics_path, "")
         split = {
             "train": train_runs.run_ids.tolist(),
             "validation": val_runs.run_ids.tolist(),
             "test": test_runs.run_ids.tolist(),
             "excluded_failed": excluded,
         }
-        _atomic_text(out / "split.json", json.dumps(split, indent=1))
-        _atomic_text(
+        write_text_atomic(out / "split.json", json.dumps(split, indent=1))
+        write_text_atomic(
             out / "config.json",
             json.dumps(
                 {
@@ -294,7 +286,7 @@ def train(
     best = read_blob(ckpt_dir / "best.pt")
     model.load_state_dict(best["state_dict"])
     test = evaluate_windows(model, ws_te, config)
-    _atomic_text(
+    write_text_atomic(
         out / "test_metrics.json",
         json.dumps(
             {"best_epoch": best_epoch, "test_runs": test_runs.run_ids.tolist(), **test}, indent=1

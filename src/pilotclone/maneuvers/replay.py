@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from pilotclone.aircraft.base import Array
+from pilotclone.csvtable import read_numeric_csv
 from pilotclone.errors import PilotcloneError
 
 PROFILE_COLUMNS = ("time_s", "p_dps", "q_dps", "r_dps")
@@ -31,48 +32,10 @@ class RateProfile:
     @classmethod
     def from_csv(cls, path: str | Path) -> RateProfile:
         """Read ``time_s,p_dps,q_dps,r_dps`` (header required; an optional ``phase`` column)."""
-        path = Path(path)
-        try:
-            fh = path.open(newline="")
-        except OSError as e:
-            raise RateProfileError(f"{path}: cannot open rate profile ({e.strerror})") from None
-        with fh:
-            reader = csv.reader(fh)
-            header = [h.strip() for h in next(reader, [])]
-            if header[:4] != list(PROFILE_COLUMNS) or header[4:] not in ([], ["phase"]):
-                raise RateProfileError(
-                    f"{path}: line 1 must be the header {','.join(PROFILE_COLUMNS)}[,phase], "
-                    f"got {','.join(header) or 'nothing'}"
-                )
-            rows = []
-            for lineno, row in enumerate(reader, start=2):
-                if not row or all(not c.strip() for c in row):
-                    continue
-                if len(row) != len(header):
-                    raise RateProfileError(
-                        f"{path}: line {lineno} has {len(row)} fields, expected {len(header)}"
-                    )
-                vals = []
-                for col, cell in zip(header, row):
-                    try:
-                        v = float(cell)
-                    except ValueError:
-                        raise RateProfileError(
-                            f"{path}: line {lineno}, column {col}: {cell!r} is not a number"
-                        ) from None
-                    if not np.isfinite(v):
-                        raise RateProfileError(f"{path}: line {lineno}, column {col}: not finite")
-                    vals.append(v)
-                if rows and vals[0] <= rows[-1][0]:
-                    raise RateProfileError(
-                        f"{path}: line {lineno}, column time_s: times must increase "
-                        f"({vals[0]:g} after {rows[-1][0]:g})"
-                    )
-                rows.append(vals)
-        if len(rows) < 2:
-            raise RateProfileError(f"{path}: a rate profile needs at least 2 rows, got {len(rows)}")
-        a = np.array(rows)
-        phase = a[:, 4].astype(np.int8) if a.shape[1] == 5 else None
+        header, a = read_numeric_csv(
+            path, PROFILE_COLUMNS, RateProfileError, optional=("phase",), min_rows=2
+        )
+        phase = a[:, 4].astype(np.int8) if len(header) == 5 else None
         return cls(a[:, 0], np.radians(a[:, 1:4]), phase, str(path))
 
     @classmethod

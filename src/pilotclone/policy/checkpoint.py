@@ -8,9 +8,7 @@ version computes for its feature set, and names the mismatch otherwise.
 from __future__ import annotations
 
 import io
-import os
 import pickle
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +16,7 @@ from typing import Any
 
 import torch
 
+from pilotclone.atomic import atomic_path
 from pilotclone.data.features import FEATURE_SETS
 from pilotclone.data.files import SCHEMA_VERSION as DATA_SCHEMA_VERSION
 from pilotclone.data.windows import MinMaxScaler
@@ -63,14 +62,8 @@ def save_checkpoint(ckpt: PolicyCheckpoint, path: str | Path, extra: dict | None
         "training": ckpt.training,
         **(extra or {}),
     }
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         torch.save(blob, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

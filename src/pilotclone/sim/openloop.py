@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pilotclone.aircraft.base import CONTROL_NAMES, Aircraft, Array, TrimPoint
+from pilotclone.csvtable import read_numeric_csv
 from pilotclone.errors import PilotcloneError, UnknownNameError
 from pilotclone.sim.trajectory import Trajectory
 
@@ -50,42 +50,8 @@ class OpenLoopInput:
     @classmethod
     def from_csv(cls, path: str | Path) -> OpenLoopInput:
         """Read ``time_s,throttle,elevator_deg,aileron_deg,rudder_deg`` (header required)."""
-        path = Path(path)
-        rows: list[list[float]] = []
-        with path.open(newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            if header is None or [h.strip() for h in header] != list(CSV_COLUMNS):
-                raise InputFileError(
-                    f"{path}: line 1 must be the header {','.join(CSV_COLUMNS)}, got {header}"
-                )
-            for lineno, row in enumerate(reader, start=2):
-                if not row or all(not c.strip() for c in row):
-                    continue
-                if len(row) != len(CSV_COLUMNS):
-                    raise InputFileError(
-                        f"{path}: line {lineno} has {len(row)} fields, expected {len(CSV_COLUMNS)}"
-                    )
-                vals = []
-                for col, cell in zip(CSV_COLUMNS, row):
-                    try:
-                        v = float(cell)
-                    except ValueError:
-                        raise InputFileError(
-                            f"{path}: line {lineno}, column {col}: {cell!r} is not a number"
-                        ) from None
-                    if not np.isfinite(v):
-                        raise InputFileError(f"{path}: line {lineno}, column {col}: not finite")
-                    vals.append(v)
-                if rows and vals[0] <= rows[-1][0]:
-                    raise InputFileError(
-                        f"{path}: line {lineno}, column time_s: times must increase "
-                        f"({vals[0]} after {rows[-1][0]})"
-                    )
-                rows.append(vals)
-        if not rows:
-            raise InputFileError(f"{path}: no command rows after the header")
-        return cls(kind="csv", table=np.array(rows))
+        _, table = read_numeric_csv(path, CSV_COLUMNS, InputFileError)
+        return cls(kind="csv", table=table)
 
     def commands(self, t: Array, trim_controls: Array) -> Array:
         """Commands (B, T, 4) at times ``t`` (T,) for trim controls (B, 4)."""
