@@ -41,7 +41,7 @@ class PolicyBenchResult:
         return asdict(self)
 
 
-def _latency(pilot: PolicyPilot, trims: list, n: int = 400) -> tuple[float, float]:
+def _latency(pilot: PolicyPilot, trims: list, n: int = 2000) -> tuple[float, float]:
     pilot.reset(trims)
     x = np.stack([tp.state for tp in trims])
     u = np.stack([tp.controls for tp in trims])
