@@ -12,7 +12,7 @@ Arrays are batch-first: states ``(B, 13)``, controls ``(B, 4)``. Units are in th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -111,7 +111,6 @@ class TrimPoint:
     pullup_rate_rps: float = 0.0
     xcg: float | None = None
     iterations: int = 0
-    extra: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         s = np.array(self.state, dtype=np.float64)

@@ -36,16 +36,8 @@ class ExpertPilot:
         self._ref = self.maneuver.advance(t, x)
         return self.controller.command(x, u, self._ref, self._speed, self._thr)
 
-    def label(self, t: float, x: Array, u: Array) -> Array:
-        """What the expert would command at these states (guided mode: from the attitude; the
-        maneuver's phase machine is advanced as for ``act``)."""
-        return self.act(t, x, u)
-
     @property
     def reference_rates(self) -> Array:
-        return self._controller_ref()
-
-    def _controller_ref(self) -> Array:
         return self._ref
 
     @property
