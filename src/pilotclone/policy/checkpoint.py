@@ -111,7 +111,15 @@ def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> Poli
     """Load a checkpoint file, or a training run folder's best checkpoint."""
     blob = read_blob(path)
     where = blob["_path"]
-    config = PolicyConfig(**blob["config"])
+    unknown = set(blob["config"]) - PolicyConfig.field_names()
+    if unknown:
+        raise CheckpointError(
+            f"{where}: config has options this pilotclone does not know: {sorted(unknown)}"
+        )
+    try:
+        config = PolicyConfig(**blob["config"])
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{where}: invalid config in checkpoint ({e})") from None
     feats = tuple(blob["features"])
     if feature_set is not None and feature_set != config.feature_set:
         raise CheckpointError(

@@ -14,7 +14,7 @@ encoder's W steps alone (see ``benchmarks/bench_policy.py``).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, fields
 
 import torch
 from torch import nn
@@ -38,7 +38,6 @@ class PolicyConfig:
     seed: int = 0
     split_seed: int = 0
     include_failed: bool = False
-    extra: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in (
@@ -59,6 +58,10 @@ class PolicyConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def field_names(cls) -> set[str]:
+        return {f.name for f in fields(cls)}
 
 
 class CompositeLSTMAutoencoder(nn.Module):
