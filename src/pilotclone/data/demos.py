@@ -32,7 +32,12 @@ import numpy as np
 import pyarrow as pa
 
 from pilotclone.atomic import write_text_atomic
-from pilotclone.data.files import SCHEMA_VERSION, trajectory_table, write_table_atomic
+from pilotclone.data.files import (
+    SCHEMA_VERSION,
+    _json_default,
+    trajectory_table,
+    write_table_atomic,
+)
 from pilotclone.errors import PilotcloneError, TrimError, UnknownNameError
 from pilotclone.sim.rollout import N_SAMPLES, SAMPLE_DT_S, SUBSTEPS
 
@@ -248,11 +253,3 @@ def load_manifest(out: str | Path) -> dict[str, Any]:
             "demos/manifest.json; run `pilotclone demos --out ...`)"
         )
     return json.loads(m.read_text())
-
-
-def _json_default(o: object) -> object:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
