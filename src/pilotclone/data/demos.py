@@ -34,7 +34,7 @@ import pyarrow as pa
 from pilotclone.atomic import write_text_atomic
 from pilotclone.data.files import (
     SCHEMA_VERSION,
-    _json_default,
+    json_default,
     trajectory_table,
     write_table_atomic,
 )
@@ -236,7 +236,7 @@ def write_demos(result: DemoResult, out: str | Path) -> tuple[Path, Path]:
         "skipped_points": result.skipped,
         "runs": result.runs,
     }
-    write_text_atomic(d / "manifest.json", json.dumps(manifest, indent=1, default=_json_default))
+    write_text_atomic(d / "manifest.json", json.dumps(manifest, indent=1, default=json_default))
     return data, d / "manifest.json"
 
 

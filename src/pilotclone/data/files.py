@@ -86,7 +86,7 @@ def write_table_atomic(table: pa.Table, path: str | Path, meta: dict[str, Any]) 
     path.parent.mkdir(parents=True, exist_ok=True)
     md = dict(table.schema.metadata or {})
     md[b"pilotclone"] = json.dumps(
-        {"schema_version": SCHEMA_VERSION, **meta}, default=_json_default
+        {"schema_version": SCHEMA_VERSION, **meta}, default=json_default
     ).encode()
     table = table.replace_schema_metadata(md)
     with atomic_path(path) as tmp:
@@ -127,7 +127,7 @@ def read_trajectory_table(path: str | Path) -> tuple[pa.Table, dict[str, Any]]:
     return table, meta
 
 
-def _json_default(o: object) -> object:
+def json_default(o: object) -> object:
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
