@@ -262,7 +262,7 @@ def train(
     window: Annotated[int, typer.Option(help="Window length, samples.")] = 50,
     hidden: Annotated[int, typer.Option(help="Encoder LSTM units.")] = 64,
     pred_layers: Annotated[int, typer.Option(help="Prediction-branch LSTM layers.")] = 2,
-    max_epochs: Annotated[int, typer.Option(help="Epoch limit.")] = 60,
+    max_epochs: Annotated[int, typer.Option(help="Epoch limit.")] = 40,
     patience: Annotated[int, typer.Option(help="Early-stopping patience, epochs.")] = 6,
     batch_size: Annotated[int, typer.Option(help="Windows per batch.")] = 256,
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-3,

@@ -33,7 +33,7 @@ class PolicyConfig:
     recon_weight: float = 0.1
     lr: float = 1e-3
     batch_size: int = 256
-    max_epochs: int = 60
+    max_epochs: int = 40
     patience: int = 6
     seed: int = 0
     split_seed: int = 0

@@ -82,7 +82,10 @@ class PolicyPilot:
         """Shift the features of (t, x, u, an) into each aircraft's window."""
         self._phi = continuous_angle(self._phi, x[:, 3])
         self._psi = continuous_angle(self._psi, x[:, 5])
-        f = self._features(t, x, u, an).astype(np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = self._features(t, x, u, an)
+        # a departed aircraft's features can exceed float32; saturate them (NaN stays NaN)
+        f = np.clip(f, -1e30, 1e30).astype(np.float32)
         self._buf[:, :-1] = self._buf[:, 1:]
         self._buf[:, -1] = f
 
