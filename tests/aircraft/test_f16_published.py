@@ -121,3 +121,37 @@ def test_trim_holds_for_10_s(vt: float, h: float) -> None:
     assert abs(x[0, 0] - vt) < 1.0
     assert abs(x[0, 11] - h) < 10.0
     assert abs(x[0, 9] - vt * math.cos(0.0) * 10.0) < 5.0  # flew 10 s of straight track north
+
+
+# Coordinated turn at 0.3 rad/s, 502 ft/s, sea level, xcg 0.35: the trim the textbook prints
+# with 7 digits (Stevens & Lewis, 2nd ed., Sec. 3.6, the turn example; also in casadi_f16's
+# test_f16.py as test_trim6).
+TURN_X = np.array([502.0, 2.392628e-1, 5.061803e-4, 1.366289, 5.000808e-2, 2.340769e-1,
+                   -1.499617e-2, 2.933811e-1, 6.084932e-2, 0.0, 0.0, 0.0, 6.412363e1])  # fmt: skip
+TURN_U = np.array([8.349601e-1, -1.481766, 9.553108e-2, -4.118124e-1])
+
+
+def test_published_turn_trim_is_an_equilibrium_of_the_model() -> None:
+    # exercises the full moment equations (inertia coupling, engine angular momentum) at
+    # alpha 13.7 deg, bank 78 deg
+    xd = F16(xcg=0.35).derivatives(TURN_X[None], TURN_U[None])[0]
+    assert abs(xd[0]) < 1e-4
+    assert np.all(np.abs(xd[[1, 2, 3, 4]]) < 1e-6)
+    assert np.all(np.abs(xd[6:9]) < 1e-5)
+    assert xd[5] == pytest.approx(0.3, abs=1e-6)
+
+
+def test_turn_trim_reproduces_the_published_one() -> None:
+    tp = F16(xcg=0.35).trim(502.0, 0.0, turn_rate_rps=0.3)
+    # well-conditioned quantities to the printed digits (half a unit of the 7th digit)
+    pairs = [(tp.controls[0], TURN_U[0]), (tp.state[1], TURN_X[1]), (tp.state[3], TURN_X[3]),
+             (tp.state[7], TURN_X[7])]  # fmt: skip
+    for got, want in pairs:
+        assert got == pytest.approx(want, rel=1e-6)
+    assert tp.controls[1] == pytest.approx(TURN_U[1], abs=5e-5)
+    np.testing.assert_allclose(tp.state[[4, 6, 8]], TURN_X[[4, 6, 8]], rtol=1e-5)
+    # the lateral trim is weakly determined (the textbook's minimiser stopped at its cost
+    # tolerance): aileron and rudder agree to 3e-5 deg, sideslip to 4e-7 rad
+    assert tp.controls[2] == pytest.approx(TURN_U[2], abs=5e-5)
+    assert tp.controls[3] == pytest.approx(TURN_U[3], abs=1e-4)
+    assert tp.state[2] == pytest.approx(TURN_X[2], abs=1e-6)
