@@ -76,8 +76,13 @@ def test_trim_outside_range_raises(vt: float, h: float, msg: str) -> None:
 
 
 def test_non_strict_batch_marks_failures() -> None:
-    pts = F16().trim_batch([100.0, 600.0], [0.0, 10000.0], strict=False)
-    assert pts[0] is None and pts[1] is not None
+    errors: list[tuple[int, str]] = []
+    pts = F16().trim_batch([100.0, 600.0, 600.0], [0.0, 10000.0, 60000.0], strict=False,
+                           errors=errors)  # fmt: skip
+    assert pts[0] is None and pts[1] is not None and pts[2] is None
+    assert [i for i, _ in errors] == [2, 0]  # range checks first, then the solver
+    assert "outside the engine data range 0..50000 ft" in errors[0][1]
+    assert "did not converge" in errors[1][1] and "at its limit" in errors[1][1]
 
 
 def test_unknown_aircraft_names_valid_ones() -> None:

@@ -92,7 +92,8 @@ def test_untrimmable_points_are_named_and_skipped_or_fatal() -> None:
     res = generate_demos(spec)
     assert res.n_runs == 1
     errs = " ".join(s["error"] for s in res.skipped)
-    assert "1300 ft/s, 10000 ft: Mach 1.207" in errs and "120 ft/s, 0 ft" in errs
+    assert "1300 ft/s, 10000 ft: Mach 1.207" in errs
+    assert "120 ft/s, 0 ft" in errs and "did not converge" in errs
     with pytest.raises(TrimError, match="1300 ft/s"):
         generate_demos(spec, strict=True)
 

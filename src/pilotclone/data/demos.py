@@ -98,36 +98,14 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
     ac = get_aircraft(spec.aircraft, xcg=spec.xcg)
     sp = [spec.speeds_fps[i] for i in idx]
     al = [spec.altitudes_ft[i] for i in idx]
-    skipped, good, trims = [], [], []
-    for i, s, a in zip(idx, sp, al):
-        try:
-            ac.check_trim_request(s, a)
-        except TrimError as e:
-            skipped.append({"index": i, "speed_fps": s, "altitude_ft": a, "error": str(e)})
-            continue
-        good.append(i)
-    pts = (
-        ac.trim_batch(
-            [spec.speeds_fps[i] for i in good], [spec.altitudes_ft[i] for i in good], strict=False
-        )
-        if good
-        else []
-    )
-    kept = []
-    for i, tp in zip(good, pts):
-        if tp is None:
-            s, a = spec.speeds_fps[i], spec.altitudes_ft[i]
-            skipped.append(
-                {
-                    "index": i,
-                    "speed_fps": s,
-                    "altitude_ft": a,
-                    "error": f"trim of {spec.aircraft} at {s:g} ft/s, {a:g} ft did not converge",
-                }
-            )
-            continue
-        kept.append(i)
-        trims.append(tp)
+    errors: list[tuple[int, str]] = []
+    pts = ac.trim_batch(sp, al, strict=False, errors=errors)
+    skipped = [
+        {"index": idx[j], "speed_fps": sp[j], "altitude_ft": al[j], "error": msg}
+        for j, msg in errors
+    ]
+    kept = [i for i, tp in zip(idx, pts) if tp is not None]
+    trims = [tp for tp in pts if tp is not None]
     if not trims:
         return None, [], skipped
     if spec.mode == "guided":

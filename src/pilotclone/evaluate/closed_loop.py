@@ -120,11 +120,11 @@ def evaluate_policy(
     """Fly the policy and the guided expert from the same trim points; the report and both
     trajectories."""
     ac = get_aircraft(aircraft, xcg=xcg)
-    pts = ac.trim_batch(speeds_fps, altitudes_ft, strict=False)
+    errors: list[tuple[int, str]] = []
+    pts = ac.trim_batch(speeds_fps, altitudes_ft, strict=False, errors=errors)
     skipped = [
-        {"speed_fps": s, "altitude_ft": a}
-        for s, a, p in zip(speeds_fps, altitudes_ft, pts)
-        if p is None
+        {"speed_fps": speeds_fps[i], "altitude_ft": altitudes_ft[i], "error": msg}
+        for i, msg in errors
     ]
     trims = [p for p in pts if p is not None]
     expert = rollout(ac, ExpertPilot(NDIRateController(ac), SplitS()), trims, maneuver="split-s")

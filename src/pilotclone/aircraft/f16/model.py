@@ -273,17 +273,37 @@ class F16:
         pullup_rate_rps: float = 0.0,
         tol: float = 1e-12,
         strict: bool = True,
-    ) -> list[TrimPoint]:
+        errors: list[tuple[int, str]] | None = None,
+    ) -> list[TrimPoint | None]:
         """Trim N points together. With ``strict`` (default) the first point that cannot be
-        trimmed raises :class:`TrimError`; otherwise failed points are returned as ``None``."""
-        vt = np.asarray(speeds_fps, dtype=np.float64).ravel()
-        h = np.asarray(altitudes_ft, dtype=np.float64).ravel()
-        if vt.shape != h.shape or vt.size == 0:
+        trimmed (outside the data range, or not converging) raises :class:`TrimError`;
+        otherwise such points are returned as ``None`` and ``(index, reason)`` is appended to
+        ``errors`` when a list is given."""
+        vt_all = np.asarray(speeds_fps, dtype=np.float64).ravel()
+        h_all = np.asarray(altitudes_ft, dtype=np.float64).ravel()
+        if vt_all.shape != h_all.shape or vt_all.size == 0:
             raise ValueError(
-                f"speeds and altitudes must be equal-length, got {vt.shape}, {h.shape}"
+                f"speeds and altitudes must be equal-length, got {vt_all.shape}, {h_all.shape}"
             )
-        for a, b in zip(vt, h):
-            self.check_trim_request(float(a), float(b))
+        result: list[TrimPoint | None] = [None] * vt_all.size
+
+        def fail(i: int, msg: str) -> None:
+            if strict:
+                raise TrimError(msg)
+            if errors is not None:
+                errors.append((i, msg))
+
+        valid = []
+        for i, (a, b) in enumerate(zip(vt_all, h_all)):
+            try:
+                self.check_trim_request(float(a), float(b))
+                valid.append(i)
+            except TrimError as e:
+                fail(i, str(e))
+        if not valid:
+            return result
+        idx = np.array(valid)
+        vt, h = vt_all[idx], h_all[idx]
         n = vt.size
         full = np.full(n, 1.0)
         # initial guess: lift balance for alpha with CL_alpha ~ 0.063/deg, mid throttle
@@ -310,7 +330,6 @@ class F16:
             tol=tol,
         )
         names = ("throttle", "elevator", "alpha", "aileron", "rudder", "beta")
-        out: list[TrimPoint] = []
         for i in range(n):
             if not sol.cost[i] < tol:
                 pinned = [names[j] for j in np.flatnonzero(sol.at_bound[i])]
@@ -320,23 +339,19 @@ class F16:
                     f"rad, turn rate {turn_rate_rps:g} rad/s, pull-up {pullup_rate_rps:g} rad/s) "
                     f"did not converge: residual {sol.cost[i]:.3e} > tolerance {tol:.1e}{why}"
                 )
-                if strict:
-                    raise TrimError(msg)
-                out.append(None)  # type: ignore[arg-type]
+                fail(int(idx[i]), msg)
                 continue
-            out.append(
-                TrimPoint(
-                    aircraft=self.name,
-                    speed_fps=float(vt[i]),
-                    altitude_ft=float(h[i]),
-                    state=sol.states[i],
-                    controls=sol.controls[i],
-                    residual=float(sol.cost[i]),
-                    gamma_rad=gamma_rad,
-                    turn_rate_rps=turn_rate_rps,
-                    pullup_rate_rps=pullup_rate_rps,
-                    xcg=self.xcg,
-                    iterations=sol.iterations,
-                )
+            result[int(idx[i])] = TrimPoint(
+                aircraft=self.name,
+                speed_fps=float(vt[i]),
+                altitude_ft=float(h[i]),
+                state=sol.states[i],
+                controls=sol.controls[i],
+                residual=float(sol.cost[i]),
+                gamma_rad=gamma_rad,
+                turn_rate_rps=turn_rate_rps,
+                pullup_rate_rps=pullup_rate_rps,
+                xcg=self.xcg,
+                iterations=sol.iterations,
             )
-        return out
+        return result
