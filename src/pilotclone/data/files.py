@@ -20,21 +20,13 @@ from pilotclone.sim.trajectory import Trajectory
 
 SCHEMA_VERSION = 1
 
-# (column, state index or None, transform) in file order
-_STATE_COLUMNS = (
-    ("vt_fps", 0),
-    ("alpha_rad", 1),
-    ("beta_rad", 2),
-    ("phi_rad", 3),
-    ("theta_rad", 4),
-    ("psi_rad", 5),
-    ("p_rps", 6),
-    ("q_rps", 7),
-    ("r_rps", 8),
-    ("pn_ft", 9),
-    ("pe_ft", 10),
-)
-_CONTROL_COLUMNS = ("throttle", "elevator_deg", "aileron_deg", "rudder_deg")
+#: The 13 state columns, in state order (the file also has ``pd_ft`` = -``h_ft``).
+STATE_COLUMNS = (
+    "vt_fps", "alpha_rad", "beta_rad", "phi_rad", "theta_rad", "psi_rad", "p_rps", "q_rps",
+    "r_rps", "pn_ft", "pe_ft", "h_ft", "power_pct",
+)  # fmt: skip
+#: Applied controls; the commands are ``cmd_<name>``, the expert's labels ``expert_<name>``.
+CONTROL_COLUMNS = ("throttle", "elevator_deg", "aileron_deg", "rudder_deg")
 
 
 class DatasetFileError(PilotcloneError, ValueError):
@@ -52,23 +44,23 @@ def trajectory_table(traj: Trajectory, *, run_ids: list[int] | None = None) -> p
         "time_s": np.tile(traj.time_s, b),
     }
     s = traj.states.reshape(b * n, -1)
-    for name, j in _STATE_COLUMNS:
+    for j, name in enumerate(STATE_COLUMNS[:11]):
         cols[name] = s[:, j]
     cols["pd_ft"] = -s[:, 11]
-    cols["h_ft"] = s[:, 11]
-    cols["power_pct"] = s[:, 12]
+    cols[STATE_COLUMNS[11]] = s[:, 11]
+    cols[STATE_COLUMNS[12]] = s[:, 12]
     cols["an_g"] = traj.load_factor.reshape(-1)
     u = traj.controls.reshape(b * n, -1)
     c = traj.commands.reshape(b * n, -1)
-    for j, name in enumerate(_CONTROL_COLUMNS):
+    for j, name in enumerate(CONTROL_COLUMNS):
         cols[name] = u[:, j]
-    for j, name in enumerate(_CONTROL_COLUMNS):
+    for j, name in enumerate(CONTROL_COLUMNS):
         cols[f"cmd_{name}"] = c[:, j]
     ref = traj.reference_rates.reshape(b * n, -1)
     for j, name in enumerate(("p_ref_rps", "q_ref_rps", "r_ref_rps")):
         cols[name] = ref[:, j]
     lab = traj.expert_label.reshape(b * n, -1)
-    for j, name in enumerate(_CONTROL_COLUMNS):
+    for j, name in enumerate(CONTROL_COLUMNS):
         cols[f"expert_{name}"] = lab[:, j]
     names = np.array(traj.pilot_names, dtype=object)
     cols["pilot"] = pa.array(names[traj.pilot.reshape(-1)].tolist(), type=pa.string())

@@ -12,24 +12,14 @@ import numpy as np
 from pilotclone.aircraft.base import Array, ControlLimits
 from pilotclone.data.demos import load_manifest
 from pilotclone.data.features import compute_features
-from pilotclone.data.files import SCHEMA_VERSION, DatasetFileError, read_trajectory_table
-
-STATE_COLUMNS = (
-    "vt_fps",
-    "alpha_rad",
-    "beta_rad",
-    "phi_rad",
-    "theta_rad",
-    "psi_rad",
-    "p_rps",
-    "q_rps",
-    "r_rps",
-    "pn_ft",
-    "pe_ft",
-    "h_ft",
-    "power_pct",
+from pilotclone.data.files import (
+    CONTROL_COLUMNS,
+    SCHEMA_VERSION,
+    STATE_COLUMNS,
+    DatasetFileError,
+    read_trajectory_table,
 )
-CONTROL_COLUMNS = ("throttle", "elevator_deg", "aileron_deg", "rudder_deg")
+
 COMMAND_COLUMNS = tuple(f"cmd_{c}" for c in CONTROL_COLUMNS)
 ACTUATORS = ("throttle", "elevator", "aileron", "rudder")
 

@@ -68,10 +68,6 @@ class PolicyPilot:
             return np.asarray(self._load_factor_fn(), dtype=np.float64)
         return np.cos(x[:, 4]) * np.cos(x[:, 3])  # steady-flight value when none is given
 
-    def set_load_factor(self, fn) -> None:
-        """Use ``fn()`` (B,) as the load factor, e.g. ``lambda: aircraft.load_factor``."""
-        self._load_factor_fn = fn
-
     def _features(self, t: float, x: Array, u: Array, an: Array) -> Array:
         xc = np.array(x, dtype=np.float64, copy=True)
         xc[:, 3], xc[:, 5] = self._phi, self._psi

@@ -103,8 +103,9 @@ class F16:
 
     # --- simulation -------------------------------------------------------------------------
     def reset(self, x0: Array, u0: Array | None = None) -> Array:
-        """Set the batch to states ``x0`` (B, 13) with surfaces at ``u0`` (B, 4; default: zero
-        surfaces, throttle from the engine power). Returns a copy of the states."""
+        """Set the batch to states ``x0`` (B, 13) with the controls (throttle and actuator
+        positions) at ``u0`` (B, 4; default all zero, clipped to the limits). Returns a copy of
+        the states."""
         x0 = as_batch("x0", x0, N_STATES)
         if u0 is None:
             u0 = np.zeros((x0.shape[0], N_CONTROLS))
