@@ -6,8 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from textbook_single import angular_accelerations
 
 from pilotclone.aircraft import F16
+from pilotclone.aircraft.f16 import data as d
+from pilotclone.aircraft.f16 import kernel
 
 # Table 3.5-2 check case, xcg = 0.4
 CHECK_X = np.array([500, 0.5, -0.2, -1, 1, -1, 0.7, -0.8, 0.9, 1000, 900, 10000, 90.0])
@@ -48,7 +51,7 @@ def check_xdot() -> np.ndarray:
     return F16(xcg=0.4).derivatives(CHECK_X[None], CHECK_U[None])[0]
 
 
-@pytest.mark.parametrize("i", [0, 1, 2, 3, 4, 5, 9, 10, 11, 12])
+@pytest.mark.parametrize("i", [0, 1, 2, 3, 4, 5, 6, 8, 9, 10, 11, 12])
 def test_check_case_to_printed_digits(check_xdot: np.ndarray, i: int) -> None:
     printed = CHECK_XDOT[i]
     assert abs(check_xdot[i] - float(printed)) <= _one_unit(printed) * 1.0001, (
@@ -56,21 +59,60 @@ def test_check_case_to_printed_digits(check_xdot: np.ndarray, i: int) -> None:
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Pdot/Qdot/Rdot differ from Table 3.5-2 by 2e-4/6e-5/1e-4 relative; the three public "
-    "table copies agree at this point, the cause is open (see README, 'Known differences')",
-)
+def test_check_case_qdot_within_the_textbooks_single_precision_rounding(
+    check_xdot: np.ndarray,
+) -> None:
+    # Qdot = 0.96496688 in double precision against the printed 0.9649671 (2.2 units of the
+    # last digit). The textbook's own arithmetic replayed in float32 gives 0.9649672: its
+    # rounding moves Qdot by 3.3e-7, so the double-precision value is held to that envelope
+    # and the float32 replay to one unit (next test).
+    qdot32 = angular_accelerations(CHECK_X, CHECK_U, 0.4)[1]
+    assert abs(check_xdot[7] - qdot32) < 4e-7
+    assert abs(check_xdot[7] - float(CHECK_XDOT[7])) <= 3 * _one_unit(CHECK_XDOT[7])
+
+
 @pytest.mark.parametrize("i", [6, 7, 8])
-def test_check_case_angular_accelerations_to_printed_digits(check_xdot: np.ndarray, i: int) -> None:
+def test_check_case_angular_accelerations_in_single_precision(i: int) -> None:
+    # the float32 replay of the textbook's build-up prints the same digits (to one unit)
+    got = angular_accelerations(CHECK_X, CHECK_U, 0.4)[i - 6]
     printed = CHECK_XDOT[i]
-    assert abs(check_xdot[i] - float(printed)) <= _one_unit(printed)
+    assert abs(got - float(printed)) <= _one_unit(printed) * 1.0001, (got, printed)
 
 
-@pytest.mark.parametrize("i", [6, 7, 8])
-def test_check_case_angular_accelerations_within_3e4(check_xdot: np.ndarray, i: int) -> None:
-    ref = float(CHECK_XDOT[i])
-    assert abs(check_xdot[i] - ref) <= 3e-4 * abs(ref)
+def test_check_case_needs_the_textbooks_rounded_inertia_constants() -> None:
+    # c1..c9 are the inertias of Table 3.4-1 rounded to the printed digits (c1 = -.770 to
+    # three, the others to four significant digits) ...
+    jx, jy, jz, jxz = d.JXX, d.JYY, d.JZZ, d.JXZ
+    gam = jx * jz - jxz**2
+    exact = [
+        ((jy - jz) * jz - jxz**2) / gam, (jx - jy + jz) * jxz / gam, jz / gam, jxz / gam,
+        (jz - jx) / jy, jxz / jy, 1 / jy, (jx * (jx - jy) + jxz**2) / gam, jx / gam,
+    ]  # fmt: skip
+    rounded = [d.C1, d.C2, d.C3, d.C4, d.C5, d.C6, d.C7, d.C8, d.C9]
+    digits = [3, 4, 4, 4, 4, 4, 4, 4, 4]
+    for c, e, n in zip(rounded, exact, digits, strict=True):
+        half_unit = 0.5 * 10.0 ** (math.floor(math.log10(abs(c))) - n + 1)
+        assert abs(c - e) <= half_unit, (c, e)
+        assert abs(c - e) > 1e-6 * abs(e)  # really rounded, not the exact value
+    # ... and the printed Pdot is only reached with the rounded ones: the unrounded inertias
+    # give 12.62427, 250 units of the last printed digit away
+    x, u = CHECK_X, CHECK_U
+    cl, cn = _roll_yaw_coefficients(x, u)
+    qbsb = _qbar(x) * d.S_FT2 * d.B_FT
+    p, q, r = x[6:9]
+    pdot_exact = (exact[1] * p + exact[0] * r + exact[3] * d.HENG) * q + qbsb * (
+        exact[2] * cl + exact[3] * cn
+    )
+    assert abs(pdot_exact - 12.62679) > 2e-3
+
+
+def _qbar(x: np.ndarray) -> float:
+    return kernel.atmosphere(x[0], x[11])[1]
+
+
+def _roll_yaw_coefficients(x: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    c = kernel.aero_coefficients(x[0], x[1], x[2], x[6], x[7], x[8], u[1], u[2], u[3], 0.4)
+    return c[3], c[5]
 
 
 @pytest.mark.parametrize(

@@ -28,13 +28,29 @@ from __future__ import annotations
 import numpy as np
 
 # --- Mass properties and geometry (Stevens & Lewis Table 3.4-1 / Appendix A) ---------------
-WEIGHT_LB = 20490.446  # lb; reproduces the textbook's check case (25,000 lb does not)
+# The textbook's subroutine F (Appendix A; 1st ed. 1992 p. 125) carries the mass as its inverse,
+# RM = 1.57e-3 1/slug, and the inertias as the nine moment-equation constants c1..c9 of
+# Sec. 1.5 (eq. 1.5-14) rounded to four digits. The printed check case (Table 3.5-2) is computed
+# with these rounded numbers: with the unrounded inertias Pdot, Qdot, Rdot differ from it by
+# 2.0e-4, 6.5e-5 and 1.0e-4 relative; with them they match. So the model uses them, as printed.
+INV_MASS_PER_SLUG = 1.57e-3  # RM, 1/slug
 G_FPS2 = 32.17  # ft/s^2, the textbook's gravity constant
-MASS_SLUG = WEIGHT_LB / G_FPS2  # 636.94 slug
-JXX = 9496.0  # slug ft^2
+MASS_SLUG = 1.0 / INV_MASS_PER_SLUG  # 636.94 slug
+WEIGHT_LB = MASS_SLUG * G_FPS2  # 20,490 lb
+JXX = 9496.0  # slug ft^2 (Table 3.4-1; c1..c9 below are these, rounded)
 JYY = 55814.0  # slug ft^2
 JZZ = 63100.0  # slug ft^2
 JXZ = 982.0  # slug ft^2
+# With Gamma = Jxx Jzz - Jxz^2:
+C1 = -0.770  # ((Jyy - Jzz) Jzz - Jxz^2) / Gamma
+C2 = 0.02755  # (Jxx - Jyy + Jzz) Jxz / Gamma
+C3 = 1.055e-4  # Jzz / Gamma
+C4 = 1.642e-6  # Jxz / Gamma
+C5 = 0.9604  # (Jzz - Jxx) / Jyy
+C6 = 1.759e-2  # Jxz / Jyy
+C7 = 1.792e-5  # 1 / Jyy
+C8 = -0.7336  # (Jxx (Jxx - Jyy) + Jxz^2) / Gamma
+C9 = 1.587e-5  # Jxx / Gamma
 S_FT2 = 300.0  # wing area, ft^2
 B_FT = 30.0  # span, ft
 CBAR_FT = 11.32  # mean aerodynamic chord, ft

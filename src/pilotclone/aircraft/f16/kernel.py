@@ -53,15 +53,10 @@ _TIDL = np.ascontiguousarray(d.THRUST_IDLE)
 _TMIL = np.ascontiguousarray(d.THRUST_MIL)
 _TMAX = np.ascontiguousarray(d.THRUST_MAX)
 
-_MASS = d.MASS_SLUG
+_INV_MASS = d.INV_MASS_PER_SLUG
 _G = d.G_FPS2
-_JXX, _JYY, _JZZ, _JXZ = d.JXX, d.JYY, d.JZZ, d.JXZ
-# Inertia combinations of Stevens & Lewis eq. (1.4-..) / subroutine F
-_XPQ = _JXZ * (_JXX - _JYY + _JZZ)
-_GAM = _JXX * _JZZ - _JXZ * _JXZ
-_XQR = _JZZ * (_JZZ - _JYY) + _JXZ * _JXZ
-_ZPQ = (_JXX - _JYY) * _JXX + _JXZ * _JXZ
-_YPR = _JZZ - _JXX
+# the textbook's moment-equation constants (Stevens & Lewis eq. 1.5-14, as rounded in subroutine F)
+_C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9 = d.C1, d.C2, d.C3, d.C4, d.C5, d.C6, d.C7, d.C8, d.C9
 
 
 @njit(cache=True, error_model="numpy")
@@ -261,9 +256,9 @@ def rigid_body_trig(
     u = vt * math.cos(alpha) * cbta
     v = vt * math.sin(beta)
     w = vt * math.sin(alpha) * cbta
-    udot = r * v - q * w - _G * sth + fx / _MASS
-    vdot = p * w - r * u + _G * cth * sph + fy / _MASS
-    wdot = q * u - p * v + _G * cth * cph + fz / _MASS
+    udot = r * v - q * w - _G * sth + fx * _INV_MASS
+    vdot = p * w - r * u + _G * cth * sph + fy * _INV_MASS
+    wdot = q * u - p * v + _G * cth * cph + fz * _INV_MASS
     dum = u * u + w * w
     vtdot = (u * udot + v * vdot + w * wdot) / vt
     out[0] = vtdot
@@ -274,11 +269,10 @@ def rigid_body_trig(
     out[3] = p + (sth / cth) * (qsph + r * cph)
     out[4] = q * cph - r * sph
     out[5] = (qsph + r * cph) / cth
-    # moments
-    qhx = q * heng
-    out[6] = (_XPQ * p * q - _XQR * q * r + _JZZ * roll + _JXZ * (yaw + qhx)) / _GAM
-    out[7] = (_YPR * p * r - _JXZ * (p * p - r * r) + pitch - r * heng) / _JYY
-    out[8] = (_ZPQ * p * q - _XPQ * q * r + _JXZ * roll + _JXX * (yaw + qhx)) / _GAM
+    # moments (Stevens & Lewis eq. 1.5-14 with the engine's angular momentum along body x)
+    out[6] = (_C2 * p + _C1 * r + _C4 * heng) * q + _C3 * roll + _C4 * yaw
+    out[7] = (_C5 * p - _C7 * heng) * r + _C6 * (r * r - p * p) + _C7 * pitch
+    out[8] = (_C8 * p - _C2 * r + _C9 * heng) * q + _C4 * roll + _C9 * yaw
     # navigation
     t1 = sph * cpsi
     t2 = cph * sth
