@@ -28,9 +28,9 @@ from __future__ import annotations
 import numpy as np
 
 # --- Mass properties and geometry (Stevens & Lewis Table 3.4-1 / Appendix A) ---------------
-# The textbook's subroutine F (Appendix A; 1st ed. 1992 p. 125) carries the mass as its inverse,
-# RM = 1.57e-3 1/slug, and the inertias as the nine moment-equation constants c1..c9 of
-# Sec. 1.5 (eq. 1.5-14) rounded to four digits. The printed check case (Table 3.5-2) is computed
+# The textbook's subroutine F (Appendix A) carries the mass as its inverse, RM = 1.57e-3 1/slug,
+# and the inertias as the nine constants c1..c9 of its rigid-body moment equations (Ch. 1),
+# rounded to four digits. The printed check case (Table 3.5-2) is computed
 # with these rounded numbers: with the unrounded inertias Pdot, Qdot, Rdot differ from it by
 # 2.0e-4, 6.5e-5 and 1.0e-4 relative; with them they match. So the model uses them, as printed.
 INV_MASS_PER_SLUG = 1.57e-3  # RM, 1/slug

@@ -55,7 +55,7 @@ _TMAX = np.ascontiguousarray(d.THRUST_MAX)
 
 _INV_MASS = d.INV_MASS_PER_SLUG
 _G = d.G_FPS2
-# the textbook's moment-equation constants (Stevens & Lewis eq. 1.5-14, as rounded in subroutine F)
+# the textbook's moment-equation constants c1..c9 (Stevens & Lewis Ch. 1, rounded as in its code)
 _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9 = d.C1, d.C2, d.C3, d.C4, d.C5, d.C6, d.C7, d.C8, d.C9
 
 
@@ -269,7 +269,7 @@ def rigid_body_trig(
     out[3] = p + (sth / cth) * (qsph + r * cph)
     out[4] = q * cph - r * sph
     out[5] = (qsph + r * cph) / cth
-    # moments (Stevens & Lewis eq. 1.5-14 with the engine's angular momentum along body x)
+    # moments (Stevens & Lewis Ch. 1, c1..c9 form, engine angular momentum along body x)
     out[6] = (_C2 * p + _C1 * r + _C4 * heng) * q + _C3 * roll + _C4 * yaw
     out[7] = (_C5 * p - _C7 * heng) * r + _C6 * (r * r - p * p) + _C7 * pitch
     out[8] = (_C8 * p - _C2 * r + _C9 * heng) * q + _C4 * roll + _C9 * yaw
