@@ -162,3 +162,19 @@ def test_demos_bad_rate_csv_names_line_and_column(tmp_path: Path) -> None:
 def test_plot_demos_without_dataset(tmp_path: Path) -> None:
     r = runner.invoke(app, ["plot", "demos", str(tmp_path)])
     assert r.exit_code == 2 and "no complete demonstration dataset" in r.output
+
+
+def test_train_option_defaults_are_the_policy_config_defaults() -> None:
+    # the CLI spells its defaults out (so `pilotclone --help` needs no torch import); they must
+    # not drift from PolicyConfig's
+    import inspect
+
+    from pilotclone.cli import train
+    from pilotclone.policy import PolicyConfig
+
+    cfg = PolicyConfig()
+    params = inspect.signature(train).parameters
+    names = {"features": "feature_set"}
+    for opt in ("features", "window", "hidden", "pred_layers", "max_epochs", "patience",
+                "batch_size", "lr", "seed", "include_failed"):  # fmt: skip
+        assert params[opt].default == getattr(cfg, names.get(opt, opt)), opt
