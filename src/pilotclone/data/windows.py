@@ -135,9 +135,17 @@ class MinMaxScaler:
     high: Array
 
     @classmethod
-    def fit(cls, features: Array) -> MinMaxScaler:
+    def fit(cls, features: Array, fixed: tuple[Array, Array] | None = None) -> MinMaxScaler:
+        """Fit ``low``/``high`` on ``features`` (..., F). ``fixed`` (low, high), each (F,),
+        keeps its finite entries instead of fitting them (NaN: fit), e.g.
+        ``scaler_ranges(feature_set)`` for the features with a natural range."""
         f = features.reshape(-1, features.shape[-1])
-        return cls(f.min(axis=0), f.max(axis=0))
+        low, high = f.min(axis=0), f.max(axis=0)
+        if fixed is not None:
+            flo, fhi = (np.broadcast_to(np.asarray(a, dtype=np.float64), low.shape) for a in fixed)
+            low = np.where(np.isfinite(flo), flo, low)
+            high = np.where(np.isfinite(fhi), fhi, high)
+        return cls(low, high)
 
     def transform(self, features: Array) -> Array:
         span = np.where(self.high > self.low, self.high - self.low, 1.0)
