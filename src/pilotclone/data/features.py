@@ -11,7 +11,44 @@ to the initial heading (sin/cos), position relative to the start in the initial-
 ``[Vt, alpha, beta, sin phi, cos phi, theta, sin dpsi, cos dpsi, P, Q, R, x_fwd, x_right, dh,
 an, dT, d_ele, d_ail, d_rud, t]``.
 
+``dcm24`` is ``invariant20`` with the attitude given as a rotation matrix instead of Euler
+angles, so that it stays continuous through the vertical. The Split-S dives through
+theta = -90 deg, where 3-2-1 Euler angles are singular: phi and psi swing by 180 deg within a
+fraction of a second while the attitude itself hardly moves, so in ``thesis18`` (phi, psi
+unwrapped) and ``invariant20`` (sin/cos phi, sin/cos dpsi) two nearly identical attitudes look
+180 deg apart exactly where the maneuver needs precise control. ``dcm24`` instead carries the
+nine entries of the direction-cosine matrix from body axes to the local-level frame of the
+start heading, ``C = R_z(-psi0) R_body = R_z(psi - psi0) R_y(theta) R_x(phi)``::
+
+    dcm_fx dcm_fy dcm_fz     rows: the start-heading frame's forward, right, down axes
+    dcm_rx dcm_ry dcm_rz     columns: the body x, y, z axes
+    dcm_dx dcm_dy dcm_dz
+
+so column ``x`` is the nose direction in the start-heading frame and row ``d`` is gravity's
+direction in body axes, ``(-sin theta, sin phi cos theta, cos phi cos theta)``. A rotation
+matrix is a smooth function on the rotation group: between two attitudes a rotation angle
+``a`` apart every entry changes by at most ``2 sin(a/2) <= a`` (the spectral norm of
+``C1 - C2``), whatever the Euler angles do. The matrix is computed from sin/cos of the Euler
+angles the state carries, so it does not matter whether phi and psi are wrapped or unwrapped.
+The vector is
+``[Vt, alpha, beta, dcm_fx .. dcm_dz, P, Q, R, x_fwd, x_right, dh, an, dT, d_ele, d_ail,
+d_rud, t]``.
+
 Controls enter normalised (throttle 0..1, surfaces -1..1 of their limits) as applied.
+
+Scaling: the learned pilot sees every feature min-max scaled to [0, 1] by a ``MinMaxScaler``
+(``data/windows.py``) whose per-feature ``low``/``high`` are stored in the checkpoint and used
+as they are by the runtime. ``MinMaxScaler.fit(features)`` fits ``low``/``high`` of every
+feature on the training runs; that is what behaviour cloning (``learn/bc.py``) does for all
+three sets, the DCM entries included. ``MinMaxScaler.fit(features, fixed=scaler_ranges(name))``
+instead keeps the natural range of the features that have one (:data:`FIXED_RANGES`: the DCM
+entries, [-1, 1]) and fits the others; the checkpoint then carries those ranges. Fitted, the
+DCM entries of the ``thesis56`` demonstrations span 0.50 (``dcm_fy``) to 2.0, a gain of at
+most 4 over the fixed range, but what a direction cosine spans depends on the data: one that
+barely moves in the demonstrations (a lateral component of a maneuver flown in the vertical
+plane) would get a large gain and a learned pilot's small lateral deviation would reach the
+network far outside [0, 1], and a growing dataset (DAgger) moves the scaling of every entry.
+The fixed range maps every attitude into [0, 1] whatever the data.
 """
 
 from __future__ import annotations
@@ -20,6 +57,10 @@ import numpy as np
 
 from pilotclone.aircraft.base import Array
 from pilotclone.errors import UnknownNameError
+
+#: Direction-cosine entries ``dcm_<level axis><body axis>``: level axes f(orward), r(ight),
+#: d(own) of the start-heading frame; body axes x, y, z.
+DCM_NAMES: tuple[str, ...] = tuple(f"dcm_{a}{b}" for a in "frd" for b in "xyz")
 
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "thesis18": (
@@ -64,13 +105,58 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {
         "rudder",
         "time_s",
     ),
+    "dcm24": (
+        "vt_fps",
+        "alpha_rad",
+        "beta_rad",
+        *DCM_NAMES,
+        "p_rps",
+        "q_rps",
+        "r_rps",
+        "x_fwd_ft",
+        "x_right_ft",
+        "dh_ft",
+        "an_g",
+        "throttle",
+        "elevator",
+        "aileron",
+        "rudder",
+        "time_s",
+    ),
 }
+
+#: Natural [low, high] of features whose scaling is fixed rather than fitted on training data.
+FIXED_RANGES: dict[str, tuple[float, float]] = {n: (-1.0, 1.0) for n in DCM_NAMES}
 
 
 def feature_names(name: str) -> tuple[str, ...]:
     if name not in FEATURE_SETS:
         raise UnknownNameError("feature set", name, list(FEATURE_SETS))
     return FEATURE_SETS[name]
+
+
+def attitude_dcm(phi: Array, theta: Array, psi: Array) -> Array:
+    """Direction-cosine matrices (..., 3, 3) from body axes to the local-level (north, east,
+    down) frame of heading ``psi``: ``R_z(psi) R_y(theta) R_x(phi)``; row i, column j is the
+    component along level axis i of body axis j. Pass ``psi - psi0`` for the frame of heading
+    ``psi0``. Continuous in the attitude for any Euler angles, wrapped or not."""
+    sf, cf = np.sin(phi), np.cos(phi)
+    st, ct = np.sin(theta), np.cos(theta)
+    ss, cs = np.sin(psi), np.cos(psi)
+    rows = (
+        (ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss),
+        (ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs),
+        (-st, sf * ct, cf * ct),
+    )
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def scaler_ranges(name: str) -> tuple[Array, Array]:
+    """Per-feature fixed ``(low, high)`` of feature set ``name`` (F,) each: the
+    :data:`FIXED_RANGES` entry where a feature has one, NaN where it is to be fitted."""
+    lo = np.array([FIXED_RANGES.get(f, (np.nan, np.nan))[0] for f in feature_names(name)])
+    hi = np.array([FIXED_RANGES.get(f, (np.nan, np.nan))[1] for f in feature_names(name)])
+    return lo, hi
 
 
 def compute_features(
@@ -95,6 +181,12 @@ def compute_features(
     dpsi = x[..., 5] - x0[..., 5]
     dn, de = x[..., 9] - x0[..., 9], x[..., 10] - x0[..., 10]
     c0, s0 = np.cos(x0[..., 5]), np.sin(x0[..., 5])
+    pos = [c0 * dn + s0 * de, -s0 * dn + c0 * de, x[..., 11] - x0[..., 11]]
+    if name == "dcm24":
+        dcm = attitude_dcm(x[..., 3], x[..., 4], dpsi).reshape(*dpsi.shape, 9)
+        head = np.stack([x[..., 0], x[..., 1], x[..., 2]], axis=-1)
+        tail = np.stack([x[..., 6], x[..., 7], x[..., 8], *pos], axis=-1)
+        return np.concatenate([head, dcm, tail, an, u, t], axis=-1)
     cols = [
         x[..., 0],
         x[..., 1],
@@ -107,9 +199,7 @@ def compute_features(
         x[..., 6],
         x[..., 7],
         x[..., 8],
-        c0 * dn + s0 * de,
-        -s0 * dn + c0 * de,
-        x[..., 11] - x0[..., 11],
+        *pos,
     ]
     return np.concatenate([np.stack(cols, axis=-1), an, u, t], axis=-1)
 
