@@ -11,6 +11,7 @@ import torch
 from pilotclone.aircraft import F16
 from pilotclone.learn.bc import TrainingError, read_metrics, train
 from pilotclone.policy import PolicyConfig, load_checkpoint
+from pilotclone.policy.checkpoint import read_blob
 
 CFG = PolicyConfig(window=10, hidden=16, pred_hidden=16, max_epochs=4, patience=10,
                    batch_size=128, lr=3e-3)  # fmt: skip
@@ -25,6 +26,11 @@ def test_training_lowers_validation_loss(small_demos: Path, tmp_path: Path) -> N
     split = json.loads((tmp_path / "r" / "split.json").read_text())
     assert not set(split["train"]) & set(split["validation"] + split["test"])
     assert load_checkpoint(tmp_path / "r").config == CFG  # the run folder means its best
+    last = load_checkpoint(tmp_path / "r" / "checkpoints" / "last.pt")  # last.pt flies too
+    assert last.training["epoch"] == 4
+    for name in ("best.pt", "last.pt"):  # safetensors: an 8-byte header length, then JSON
+        head = (tmp_path / "r" / "checkpoints" / name).read_bytes()[:9]
+        assert head[8:9] == b"{" and int.from_bytes(head[:8], "little") < 1_000_000, name
     assert json.loads((tmp_path / "r" / "test_metrics.json").read_text())["mse"]["elevator"] > 0
 
 
@@ -34,10 +40,18 @@ def test_resume_ends_where_uninterrupted_run_ends(small_demos: Path, tmp_path: P
     train(small_demos, tmp_path / "b", CFG, lim, stop_after_epochs=2)
     assert len(read_metrics(tmp_path / "b")) == 2
     train(small_demos, tmp_path / "b", CFG, lim, resume=True)
-    a = torch.load(tmp_path / "a" / "checkpoints" / "last.pt", weights_only=False)["state_dict"]
-    b = torch.load(tmp_path / "b" / "checkpoints" / "last.pt", weights_only=False)["state_dict"]
-    for k in a:
-        assert torch.equal(a[k], b[k]), k
+    a = read_blob(tmp_path / "a" / "checkpoints" / "last.pt")
+    b = read_blob(tmp_path / "b" / "checkpoints" / "last.pt")
+    assert a["train_state"] == b["train_state"]
+    for k in a["state_dict"]:
+        assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k
+    for k in ("generator", "torch_rng"):
+        assert a[k].dtype == torch.uint8 and torch.equal(a[k], b[k]), k
+    sa, sb = a["optimizer"]["state"], b["optimizer"]["state"]
+    assert sa.keys() == sb.keys() and all(isinstance(i, int) for i in sa)
+    for i in sa:
+        for k in sa[i]:
+            assert torch.equal(sa[i][k], sb[i][k]), (i, k)
     assert read_metrics(tmp_path / "a") == [
         {**r, "seconds": m["seconds"]}
         for r, m in zip(read_metrics(tmp_path / "b"), read_metrics(tmp_path / "a"))

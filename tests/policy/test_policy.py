@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,18 @@ def test_runtime_equals_training_forward(small_demos: Path, feature_set: str) ->
     assert worst < 1e-5
 
 
+def _rewrite_meta(src: Path, dst: Path, edit) -> Path:
+    """Copy the safetensors file ``src`` to ``dst`` with its pilotclone JSON edited in place."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
+
+    with safe_open(src, framework="pt") as f:
+        meta = json.loads(f.metadata()["pilotclone"])
+    edit(meta)
+    save_file(load_file(src), dst, metadata={"pilotclone": json.dumps(meta)})
+    return dst
+
+
 def test_checkpoint_round_trip_and_errors(small_demos: Path, tmp_path: Path) -> None:
     runs = load_runs(small_demos, "thesis18", F16().control_limits)
     ck = _ckpt(runs)
@@ -96,18 +109,16 @@ def test_checkpoint_round_trip_and_errors(small_demos: Path, tmp_path: Path) -> 
     bad.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
     with pytest.raises(CheckpointError, match="truncated or not a pilotclone checkpoint"):
         load_checkpoint(bad)
-    # other schema version
-    blob = torch.load(p, weights_only=False)
-    blob["schema_version"] = 99
-    torch.save(blob, tmp_path / "v99.pt")
-    with pytest.raises(CheckpointError, match="schema version 99, this pilotclone reads version 1"):
-        load_checkpoint(tmp_path / "v99.pt")
+    # other format version
+    v99 = _rewrite_meta(p, tmp_path / "v99.pt", lambda m: m.update(format_version=99))
+    with pytest.raises(CheckpointError, match="format version 99, this pilotclone reads version 2"):
+        load_checkpoint(v99)
     # other features
-    blob = torch.load(p, weights_only=False)
-    blob["features"] = [*blob["features"][:-1], "mach"]
-    torch.save(blob, tmp_path / "feat.pt")
+    feat = _rewrite_meta(
+        p, tmp_path / "feat.pt", lambda m: m.update(features=[*m["features"][:-1], "mach"])
+    )
     with pytest.raises(CheckpointError, match=r"trained on features .*'mach'"):
-        load_checkpoint(tmp_path / "feat.pt")
+        load_checkpoint(feat)
     with pytest.raises(CheckpointError, match="trained on feature set 'thesis18'"):
         load_checkpoint(p, feature_set="invariant20")
     with pytest.raises(CheckpointError, match=r"without checkpoints/best\.pt"):

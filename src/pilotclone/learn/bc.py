@@ -5,6 +5,9 @@ Layout of a training run folder (``--out``)::
     OUT/config.json               the PolicyConfig and the data it was trained on
     OUT/checkpoints/last.pt       after every epoch (atomic), with optimiser and RNG state
     OUT/checkpoints/best.pt       the lowest validation loss so far (atomic); what flies
+
+Both checkpoints are safetensors files with JSON metadata (``pilotclone.policy.checkpoint``):
+reading them, resume included, never unpickles.
     OUT/metrics.jsonl             one line per epoch: losses, per-actuator MSE, seconds
     OUT/split.json                run ids of the train / validation / test split
     OUT/figures/mse_per_actuator.png

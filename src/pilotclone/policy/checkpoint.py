@@ -1,19 +1,44 @@
 """Policy checkpoints: weights, scaler, feature list, config, data schema — a file that flies.
 
+On-disk format (format version 2): one `safetensors <https://github.com/huggingface/safetensors>`_
+file. The tensors are the model's weights under their ``state_dict`` names; everything else
+is JSON in the header metadata, under the single key ``"pilotclone"``::
+
+    {"kind": "pilotclone-policy", "format_version": 2, "data_schema_version": ...,
+     "config": {PolicyConfig}, "features": [...], "scaler": {"low": [...], "high": [...]},
+     "aircraft": "f16", "context": {...}, "training": {...},
+     "weights": [state_dict names, in order], "extra": {...}}
+
+``context`` is an open dictionary for the flight context the policy was trained in. ``extra``
+holds what a caller adds (the training-resume state of ``last.pt``: optimiser state, RNG
+states, epoch counters); tensors inside it are stored as tensors named ``@extra/N`` and
+referenced from the JSON as ``{"__tensor__": "@extra/N"}``, tuples as ``{"__tuple__": [...]}``
+and dictionaries with non-string keys as ``{"__items__": [[key, value], ...]}``.
+
+Reading never unpickles: the header is JSON and the tensors are raw bytes, so a policy file
+from someone else cannot run code. Pickled checkpoints of earlier pilotclone versions
+(``torch.save``) are refused with a ``CheckpointError`` that says to retrain or to convert a
+trusted file with ``convert_legacy_checkpoint`` (which unpickles with ``weights_only=True``
+only).
+
 Written atomically (temporary name, then rename). Loading checks that the file is complete,
-of this checkpoint schema, of the same data schema, and that its feature list is the one this
-version computes for its feature set, and names the mismatch otherwise.
+of this format version, of the same data schema, that its metadata has every key with the
+right type, that its feature list is the one this version computes for its feature set and
+that the weights fit the config, and names the mismatch otherwise.
 """
 
 from __future__ import annotations
 
-import io
+import json
 import pickle
+import struct
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import safetensors
+import safetensors.torch
 import torch
 
 from pilotclone.atomic import atomic_path
@@ -23,8 +48,32 @@ from pilotclone.data.windows import MinMaxScaler
 from pilotclone.errors import PilotcloneError
 from pilotclone.policy.model import CompositeLSTMAutoencoder, PolicyConfig
 
-CHECKPOINT_SCHEMA_VERSION = 1
+FORMAT_VERSION = 2
+"""Version of the on-disk checkpoint format; version 1 was a pickle (``torch.save``)."""
+LEGACY_FORMAT_VERSION = 1
 KIND = "pilotclone-policy"
+METADATA_KEY = "pilotclone"
+EXTRA_TENSOR_PREFIX = "@extra/"
+_MAX_HEADER = 100_000_000  # safetensors' own limit on the JSON header
+# Keys of the metadata JSON written by save_checkpoint; ``extra`` may not reuse them.
+_RESERVED = frozenset(
+    {
+        "kind",
+        "format_version",
+        "data_schema_version",
+        "config",
+        "features",
+        "scaler",
+        "aircraft",
+        "context",
+        "training",
+        "weights",
+        "extra",
+        "state_dict",
+        "_path",
+    }
+)
+_TAGS = ("__tensor__", "__tuple__", "__items__")
 
 
 class CheckpointError(PilotcloneError, ValueError):
@@ -33,42 +82,135 @@ class CheckpointError(PilotcloneError, ValueError):
 
 @dataclass
 class PolicyCheckpoint:
+    """What a policy file holds: enough to fly without the training run.
+
+    ``context`` is the flight context the policy was trained in (aircraft, centre of
+    gravity, sample period, control mode, expert...); it is stored and returned as given and
+    must be JSON-able (strings, numbers, booleans, None, lists, tuples, dictionaries).
+    """
+
     config: PolicyConfig
     features: tuple[str, ...]
     scaler: MinMaxScaler
     state_dict: dict[str, torch.Tensor]
     aircraft: str = "f16"
     training: dict[str, Any] = field(default_factory=dict)
+    context: dict[str, Any] = field(default_factory=dict)
 
     def build(self) -> CompositeLSTMAutoencoder:
+        """The model with these weights, in eval mode."""
         model = CompositeLSTMAutoencoder(len(self.features), self.config)
         model.load_state_dict(self.state_dict)
         model.eval()
         return model
 
 
+# --- nested values <-> JSON + tensors ------------------------------------------------------
+
+
+def _encode(obj: Any, tensors: dict[str, torch.Tensor], where: str) -> Any:
+    """``obj`` as JSON-able data; its tensors are moved into ``tensors`` and referenced."""
+    if isinstance(obj, torch.Tensor):
+        name = f"{EXTRA_TENSOR_PREFIX}{len(tensors)}"
+        tensors[name] = obj
+        return {"__tensor__": name}
+    if isinstance(obj, dict):
+        if all(isinstance(k, str) for k in obj) and not any(t in obj for t in _TAGS):
+            return {k: _encode(v, tensors, f"{where}.{k}") for k, v in obj.items()}
+        return {
+            "__items__": [
+                [_encode(k, tensors, where), _encode(v, tensors, f"{where}[{k!r}]")]
+                for k, v in obj.items()
+            ]
+        }
+    if isinstance(obj, tuple):
+        return {"__tuple__": [_encode(v, tensors, f"{where}[{i}]") for i, v in enumerate(obj)]}
+    if isinstance(obj, list):
+        return [_encode(v, tensors, f"{where}[{i}]") for i, v in enumerate(obj)]
+    if obj is None or isinstance(obj, bool | int | str):
+        return obj
+    if isinstance(obj, float):
+        return float(obj)  # numpy float64 is a float; store the plain float
+    raise TypeError(f"checkpoint {where}: cannot store a {type(obj).__name__} ({obj!r})")
+
+
+def _decode(obj: Any, tensors: dict[str, torch.Tensor], used: set[str]) -> Any:
+    """Inverse of ``_encode``; raises ``ValueError`` for a reference to a missing tensor."""
+    if isinstance(obj, list):
+        return [_decode(v, tensors, used) for v in obj]
+    if not isinstance(obj, dict):
+        return obj
+    if set(obj) == {"__tensor__"}:
+        name = obj["__tensor__"]
+        if not isinstance(name, str) or not name.startswith(EXTRA_TENSOR_PREFIX):
+            raise ValueError(f"bad tensor reference {name!r}")
+        if name not in tensors:
+            raise ValueError(f"metadata refers to tensor {name!r}, which the file lacks")
+        used.add(name)
+        return tensors[name]
+    if set(obj) == {"__tuple__"} and isinstance(obj["__tuple__"], list):
+        return tuple(_decode(v, tensors, used) for v in obj["__tuple__"])
+    if set(obj) == {"__items__"} and isinstance(obj["__items__"], list):
+        out = {}
+        for pair in obj["__items__"]:
+            if not (isinstance(pair, list) and len(pair) == 2):
+                raise ValueError(f"bad dictionary item {pair!r}")
+            key = _decode(pair[0], tensors, used)
+            try:
+                out[key] = _decode(pair[1], tensors, used)
+            except TypeError:  # an unhashable key
+                raise ValueError(f"bad dictionary key {pair[0]!r}") from None
+        return out
+    return {k: _decode(v, tensors, used) for k, v in obj.items()}
+
+
+# --- writing -------------------------------------------------------------------------------
+
+
+def _plain_tensor(t: torch.Tensor) -> torch.Tensor:
+    """A CPU, contiguous tensor of its own (safetensors refuses shared or strided storage)."""
+    return t.detach().to("cpu").contiguous().clone()
+
+
 def save_checkpoint(ckpt: PolicyCheckpoint, path: str | Path, extra: dict | None = None) -> Path:
+    """Write ``ckpt`` (and ``extra``, a dictionary of JSON-able values and tensors) to
+    ``path`` atomically as a safetensors file; returns ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blob = {
+    extra = dict(extra or {})
+    clash = sorted(set(extra) & _RESERVED)
+    if clash:
+        raise ValueError(f"checkpoint extra may not use the reserved keys {clash}")
+    names = list(ckpt.state_dict)
+    bad = [n for n in names if not isinstance(n, str) or n.startswith(EXTRA_TENSOR_PREFIX)]
+    if bad:
+        raise ValueError(f"checkpoint weights may not be named {bad}")
+    tensors = {n: _plain_tensor(ckpt.state_dict[n]) for n in names}
+    extra_tensors: dict[str, torch.Tensor] = {}
+    meta = {
         "kind": KIND,
-        "schema_version": CHECKPOINT_SCHEMA_VERSION,
+        "format_version": FORMAT_VERSION,
         "data_schema_version": DATA_SCHEMA_VERSION,
         "config": ckpt.config.to_dict(),
         "features": list(ckpt.features),
         "scaler": ckpt.scaler.to_dict(),
-        "state_dict": ckpt.state_dict,
         "aircraft": ckpt.aircraft,
-        "training": ckpt.training,
-        **(extra or {}),
+        "context": _encode(dict(ckpt.context), extra_tensors, "context"),
+        "training": _encode(dict(ckpt.training), extra_tensors, "training"),
+        "weights": names,
+        "extra": _encode(extra, extra_tensors, "extra"),
     }
+    tensors.update({k: _plain_tensor(v) for k, v in extra_tensors.items()})
+    header = json.dumps(meta, separators=(",", ":"))
+    data = safetensors.torch.save(tensors, metadata={METADATA_KEY: header})
     with atomic_path(path) as tmp:
-        torch.save(blob, tmp)
+        tmp.write_bytes(data)
     return path
 
 
-def read_blob(path: str | Path) -> dict[str, Any]:
-    """The raw checkpoint dictionary, with clear errors for missing or damaged files."""
+# --- reading -------------------------------------------------------------------------------
+
+
+def _resolve(path: str | Path) -> Path:
     path = Path(path)
     if path.is_dir():
         best = path / "checkpoints" / "best.pt"
@@ -77,32 +219,152 @@ def read_blob(path: str | Path) -> dict[str, Any]:
         path = best
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint file")
+    return path
+
+
+def _looks_pickled(data: bytes) -> bool:
+    """A ``torch.save`` file: a zip archive, or a bare pickle (protocol 2 to 5: 0x80, then
+    the protocol). A safetensors file starts with its header length, which is at most
+    ``_MAX_HEADER``; a pickle's first eight bytes read as a far larger number."""
+    if data[:4] == b"PK\x03\x04":
+        return True
+    if len(data) < 8 or data[0] != 0x80 or not 2 <= data[1] <= 5:
+        return False
+    return struct.unpack("<Q", data[:8])[0] > _MAX_HEADER
+
+
+def _legacy_error(path: Path) -> CheckpointError:
+    return CheckpointError(
+        f"{path}: a pickled checkpoint (torch.save), the format of pilotclone before "
+        f"checkpoint format {FORMAT_VERSION}; it is not read, since unpickling a file can "
+        "run code. Retrain the policy, or, if you trust where the file came from, convert it: "
+        'python -c "from pilotclone.policy.checkpoint import convert_legacy_checkpoint; '
+        f"convert_legacy_checkpoint({str(path)!r}, 'NEW.pt')\""
+    )
+
+
+def _header_metadata(path: Path, data: bytes) -> dict[str, str]:
+    """The safetensors header's ``__metadata__``; a clear error if it cannot be read."""
+    if len(data) < 8:
+        raise CheckpointError(
+            f"{path}: truncated or not a pilotclone checkpoint ({len(data)} bytes)"
+        )
+    (n,) = struct.unpack("<Q", data[:8])
+    header = None
+    if 2 <= n <= min(_MAX_HEADER, len(data) - 8):
+        try:
+            header = json.loads(data[8 : 8 + n].decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+            header = None
+    if not isinstance(header, dict):
+        if _looks_pickled(data):
+            raise _legacy_error(path)
+        raise CheckpointError(
+            f"{path}: truncated or not a pilotclone checkpoint (no readable safetensors header)"
+        )
+    meta = header.get("__metadata__")
+    if not isinstance(meta, dict) or METADATA_KEY not in meta:
+        raise CheckpointError(
+            f"{path}: a safetensors file without pilotclone metadata "
+            f"(__metadata__[{METADATA_KEY!r}]); not a pilotclone policy checkpoint"
+        )
+    return meta
+
+
+def _check_meta(path: Path, meta: Any) -> None:
+    """Kind, versions, and that every key is there with the right type."""
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: pilotclone metadata is not a JSON object")
+    if meta.get("kind") != KIND:
+        raise CheckpointError(
+            f"{path}: not a pilotclone policy checkpoint (kind {meta.get('kind')!r})"
+        )
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint format version {meta.get('format_version')!r}, this "
+            f"pilotclone reads version {FORMAT_VERSION}"
+        )
+    if meta.get("data_schema_version") != DATA_SCHEMA_VERSION:
+        raise CheckpointError(
+            f"{path}: trained on data schema version {meta.get('data_schema_version')!r}, "
+            f"this pilotclone writes version {DATA_SCHEMA_VERSION}"
+        )
+    types = {
+        "config": dict,
+        "features": list,
+        "scaler": dict,
+        "aircraft": str,
+        "context": dict,
+        "training": dict,
+        "weights": list,
+        "extra": dict,
+    }
+    missing = [k for k in types if k not in meta]
+    if missing:
+        raise CheckpointError(f"{path}: checkpoint metadata lacks {missing}")
+    for k, t in types.items():
+        if not isinstance(meta[k], t):
+            raise CheckpointError(
+                f"{path}: checkpoint metadata {k!r} is a {type(meta[k]).__name__}, "
+                f"expected a {t.__name__}"
+            )
+    for k in ("features", "weights"):
+        if not all(isinstance(x, str) for x in meta[k]):
+            raise CheckpointError(f"{path}: checkpoint metadata {k!r} is not a list of names")
+    n = len(meta["features"])
+    sc = meta["scaler"]
+    for k in ("low", "high"):
+        v = sc.get(k)
+        ok = isinstance(v, list) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in v
+        )
+        if not ok or len(v) != n:
+            raise CheckpointError(
+                f"{path}: checkpoint scaler {k!r} is not a list of {n} numbers (one per feature)"
+            )
+
+
+def read_blob(path: str | Path) -> dict[str, Any]:
+    """The checkpoint as a dictionary, with clear errors for missing or damaged files.
+
+    Keys: those of the metadata JSON (``kind``, ``format_version``, ``config``, ...),
+    ``state_dict`` (the weights), each key of ``extra`` at the top level (tensors and tuples
+    restored), and ``_path`` (the file read; a run folder means its ``checkpoints/best.pt``).
+    Nothing is unpickled.
+    """
+    path = _resolve(path)
     data = path.read_bytes()
+    raw = _header_metadata(path, data)
     try:
-        blob = torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
-    except (
-        zipfile.BadZipFile,
-        pickle.UnpicklingError,
-        RuntimeError,
-        EOFError,
-        OSError,
-        ValueError,
-    ) as e:
+        meta = json.loads(raw[METADATA_KEY])
+    except (TypeError, json.JSONDecodeError, RecursionError) as e:
+        raise CheckpointError(f"{path}: pilotclone metadata is not valid JSON ({e})") from None
+    _check_meta(path, meta)
+    try:
+        tensors = safetensors.torch.load(data)
+    except (safetensors.SafetensorError, ValueError, RuntimeError, OSError) as e:
         raise CheckpointError(
             f"{path}: truncated or not a pilotclone checkpoint ({type(e).__name__}: {e})"
         ) from None
-    if not isinstance(blob, dict) or blob.get("kind") != KIND:
-        raise CheckpointError(f"{path}: not a pilotclone policy checkpoint")
-    if blob.get("schema_version") != CHECKPOINT_SCHEMA_VERSION:
-        raise CheckpointError(
-            f"{path}: checkpoint schema version {blob.get('schema_version')}, this pilotclone "
-            f"reads version {CHECKPOINT_SCHEMA_VERSION}"
-        )
-    if blob.get("data_schema_version") != DATA_SCHEMA_VERSION:
-        raise CheckpointError(
-            f"{path}: trained on data schema version {blob.get('data_schema_version')}, this "
-            f"pilotclone writes version {DATA_SCHEMA_VERSION}"
-        )
+    weights = meta["weights"]
+    missing = [n for n in weights if n not in tensors]
+    if missing:
+        raise CheckpointError(f"{path}: the metadata lists weights the file lacks: {missing}")
+    used: set[str] = set()
+    try:
+        decoded = {k: _decode(meta[k], tensors, used) for k in ("context", "training", "extra")}
+    except (ValueError, RecursionError) as e:
+        raise CheckpointError(f"{path}: damaged checkpoint metadata ({e})") from None
+    stray = sorted(set(tensors) - set(weights) - used)
+    if stray:
+        raise CheckpointError(f"{path}: tensors the metadata does not account for: {stray}")
+    clash = sorted(set(decoded["extra"]) & _RESERVED)
+    if clash:
+        raise CheckpointError(f"{path}: checkpoint extra uses reserved keys {clash}")
+    blob = {k: v for k, v in meta.items() if k != "extra"}
+    blob.update(context=decoded["context"], training=decoded["training"])
+    blob["state_dict"] = {n: tensors[n] for n in weights}
+    blob.update(decoded["extra"])
     blob["_path"] = str(path)
     return blob
 
@@ -125,17 +387,88 @@ def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> Poli
         raise CheckpointError(
             f"{where}: trained on feature set {config.feature_set!r}, asked for {feature_set!r}"
         )
-    current = FEATURE_SETS.get(config.feature_set)
+    current = FEATURE_SETS.get(config.feature_set) if isinstance(config.feature_set, str) else None
     if current is None or tuple(current) != feats:
         raise CheckpointError(
             f"{where}: trained on features {list(feats)}; this pilotclone's "
             f"{config.feature_set!r} is {list(current) if current else 'unknown'}"
         )
+    try:
+        CompositeLSTMAutoencoder(len(feats), config).load_state_dict(blob["state_dict"])
+    except RuntimeError as e:
+        raise CheckpointError(f"{where}: the weights do not fit the config ({e})") from None
     return PolicyCheckpoint(
         config=config,
         features=feats,
         scaler=MinMaxScaler.from_dict(blob["scaler"]),
         state_dict=blob["state_dict"],
-        aircraft=blob.get("aircraft", "f16"),
-        training=blob.get("training", {}),
+        aircraft=blob["aircraft"],
+        training=blob["training"],
+        context=blob["context"],
     )
+
+
+# --- earlier, pickled checkpoints ----------------------------------------------------------
+
+_LEGACY_KEYS = frozenset(
+    {
+        "kind",
+        "schema_version",
+        "data_schema_version",
+        "config",
+        "features",
+        "scaler",
+        "state_dict",
+        "aircraft",
+        "training",
+    }
+)
+
+
+def convert_legacy_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """Rewrite a pickled (``torch.save``, format 1) checkpoint ``src`` as format 2 at ``dst``.
+
+    ``src`` is unpickled with ``torch.load(weights_only=True)``, PyTorch's restricted
+    unpickler that builds only tensors and plain containers and refuses any other object, so
+    a crafted file is refused rather than run; still, convert only files you trust. The
+    training-resume state of a ``last.pt`` (optimiser and RNG state) is carried over, so a
+    converted run can be resumed. Returns ``dst``.
+    """
+    src = Path(src)
+    try:
+        blob = torch.load(src, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, OSError) as e:
+        raise CheckpointError(
+            f"{src}: not converted: not a readable pickled checkpoint, or it holds objects "
+            f"other than tensors and plain data ({type(e).__name__}: {e})"
+        ) from None
+    if not isinstance(blob, dict) or blob.get("kind") != KIND:
+        raise CheckpointError(f"{src}: not converted: not a pilotclone policy checkpoint")
+    if blob.get("schema_version") != LEGACY_FORMAT_VERSION:
+        raise CheckpointError(
+            f"{src}: not converted: checkpoint schema version {blob.get('schema_version')!r}, "
+            f"expected {LEGACY_FORMAT_VERSION}"
+        )
+    if blob.get("data_schema_version") != DATA_SCHEMA_VERSION:
+        raise CheckpointError(
+            f"{src}: not converted: trained on data schema version "
+            f"{blob.get('data_schema_version')!r}, this pilotclone writes version "
+            f"{DATA_SCHEMA_VERSION}"
+        )
+    try:
+        ckpt = PolicyCheckpoint(
+            config=PolicyConfig(**blob["config"]),
+            features=tuple(blob["features"]),
+            scaler=MinMaxScaler.from_dict(blob["scaler"]),
+            state_dict=dict(blob["state_dict"]),
+            aircraft=blob.get("aircraft", "f16"),
+            training=dict(blob.get("training", {})),
+        )
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{src}: not converted: damaged checkpoint ({e!r})") from None
+    extra = {k: v for k, v in blob.items() if k not in _LEGACY_KEYS}
+    try:
+        save_checkpoint(ckpt, dst, extra)
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{src}: not converted: {e}") from None
+    return Path(dst)
