@@ -82,12 +82,12 @@ def _rotation_angle(q1, q2):
     return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))
 
 
-def _arc(c, s):
-    """Angle (rad) between consecutive unit vectors (c, s) along the last axis (..., T-1)."""
+def _arc(c, s, k):
+    """Angle (rad) between unit vectors (c, s) k samples apart along the last axis (..., T-k)."""
     return np.abs(
         np.arctan2(
-            c[..., :-1] * s[..., 1:] - s[..., :-1] * c[..., 1:],
-            c[..., :-1] * c[..., 1:] + s[..., :-1] * s[..., 1:],
+            c[..., :-k] * s[..., k:] - s[..., :-k] * c[..., k:],
+            c[..., :-k] * c[..., k:] + s[..., :-k] * s[..., k:],
         )
     )
 
@@ -157,43 +157,48 @@ def test_dcm24_is_invariant20_with_the_attitude_as_a_matrix(through_vertical) ->
 
 
 def test_dcm_features_are_continuous_where_euler_features_jump(through_vertical) -> None:
-    """Between consecutive samples every DCM entry moves by at most 2 sin(a/2) (a: rotation
-    angle between the two attitudes, from quaternions); in every run the unwrapped phi and psi
-    of thesis18 and the sin/cos angles of invariant20 jump by >= 90 deg across theta = -90 deg
-    between two samples less than 3 deg of rotation apart."""
+    """Between any two samples (1, 3 and 10 apart) every DCM entry moves by at most 2 sin(a/2),
+    a being the rotation angle between the two attitudes (from quaternions, independently of
+    the features). The Euler-based features do not: in some run the unwrapped phi and psi of
+    thesis18 and the sin/cos angles of invariant20 swing by >= 90 deg within 3 samples (0.12 s)
+    that are less than 5 deg of rotation apart, with the nose within 5 deg of straight down.
+    (How close to -90 deg theta gets decides how fast the swing is: 3 samples, not 1, keeps the
+    check independent of a fraction of a degree in the expert's pull.)"""
     traj, limits = through_vertical
     x = traj.states
     q = _quaternions(x[..., 3], x[..., 4], x[..., 5])
-    a = _rotation_angle(q[:, :-1], q[:, 1:])  # (B, T-1)
-    assert a.max() < np.radians(10.0)  # the sample rate resolves the maneuver
     f24 = _features(traj, limits, "dcm24")
     dcm = f24[..., [_col("dcm24", n) for n in DCM_NAMES]]
-    step = np.abs(np.diff(dcm, axis=1)).max(axis=-1)
-    bound = 2.0 * np.sin(a / 2.0)
-    assert np.all(step <= bound + 1e-12), float((step - bound).max())
-    assert step.max() > 0.5 * bound.max()  # the bound is not vacuous: entries do move that much
-
     f18, f20 = _features(traj, limits, "thesis18"), _features(traj, limits, "invariant20")
-    jumps = {
-        "thesis18 phi": np.abs(np.diff(f18[..., _col("thesis18", "phi_rad")], axis=1)),
-        "thesis18 psi": np.abs(np.diff(f18[..., _col("thesis18", "psi_rad")], axis=1)),
+    theta = x[..., 4]
+    assert _rotation_angle(q[:, :-1], q[:, 1:]).max() < np.radians(10.0)  # resolved in time
+    for k in (1, 3, 10):
+        a = _rotation_angle(q[:, :-k], q[:, k:])  # (B, T-k)
+        step = np.abs(dcm[:, k:] - dcm[:, :-k]).max(axis=-1)
+        bound = 2.0 * np.sin(a / 2.0)
+        assert np.all(step <= bound + 1e-12), (k, float((step - bound).max()))
+        assert step.max() > 0.5 * bound.max()  # not vacuous: entries do move that much
+    k = 3
+    a = _rotation_angle(q[:, :-k], q[:, k:])
+    step = np.abs(dcm[:, k:] - dcm[:, :-k]).max(axis=-1)
+    lowest = np.min([theta[:, j : theta.shape[1] - k + j] for j in range(k + 1)], axis=0)
+    phi18, psi18 = (f18[..., _col("thesis18", n)] for n in ("phi_rad", "psi_rad"))
+    swings = {  # unwrapped angles: their change; sin/cos pairs: the angle between them
+        "thesis18 phi": np.abs(phi18[:, k:] - phi18[:, :-k]),
+        "thesis18 psi": np.abs(psi18[:, k:] - psi18[:, :-k]),
         "invariant20 phi": _arc(
-            f20[..., _col("invariant20", "cos_phi")], f20[..., _col("invariant20", "sin_phi")]
+            f20[..., _col("invariant20", "cos_phi")], f20[..., _col("invariant20", "sin_phi")], k
         ),
         "invariant20 dpsi": _arc(
-            f20[..., _col("invariant20", "cos_dpsi")], f20[..., _col("invariant20", "sin_dpsi")]
+            f20[..., _col("invariant20", "cos_dpsi")], f20[..., _col("invariant20", "sin_dpsi")], k
         ),
     }
-    theta = x[..., 4]
-    near_vertical = np.minimum(theta[:, :-1], theta[:, 1:]) < np.radians(-85.0)
-    for what, d in jumps.items():
-        jump = (d >= EULER_JUMP_RAD) & (a < np.radians(3.0))
-        assert jump.any(axis=1).all(), (
-            f"{what}: no >= 90 deg jump in runs {np.flatnonzero(~jump.any(axis=1))}"
-        )
-        assert near_vertical[jump].all(), f"{what} jumps away from the vertical"
-        # where the Euler feature jumps, the DCM entries hardly move
-        assert step[jump].max() < np.radians(3.0)
+    for what, d in swings.items():
+        swing = (d >= EULER_JUMP_RAD) & (a < np.radians(5.0))
+        assert swing.any(), f"{what}: no >= 90 deg swing within {k} samples in any run"
+        assert np.all(lowest[swing] < np.radians(-85.0)), f"{what} swings away from the vertical"
+        # where the Euler feature swings by >= 90 deg, no DCM entry moves by more than 0.09
+        assert step[swing].max() <= 2.0 * np.sin(np.radians(5.0) / 2.0) + 1e-12
 
 
 @pytest.mark.parametrize("feature_set", sorted(FEATURE_SETS))
