@@ -129,9 +129,7 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
     )
     runs = []
     for j, i in enumerate(kept):
-        v = assess_split_s(
-            traj.time_s, traj.states[j], traj.load_factor[j], bool(traj.meta["finished"][j])
-        )
+        v = assess_split_s(traj.time_s, traj.states[j], traj.load_factor[j])
         runs.append(
             {
                 "run_id": i,

@@ -133,11 +133,8 @@ def evaluate_policy(
     dist = compare_runs(flown, expert, ac.control_limits)
     runs = []
     for i, tp in enumerate(trims):
-        finished = bool(np.isfinite(flown.states[i]).all())
-        v = assess_split_s(flown.time_s, flown.states[i], flown.load_factor[i], finished)
-        ve = assess_split_s(
-            expert.time_s, expert.states[i], expert.load_factor[i], bool(expert.meta["finished"][i])
-        )
+        v = assess_split_s(flown.time_s, flown.states[i], flown.load_factor[i])
+        ve = assess_split_s(expert.time_s, expert.states[i], expert.load_factor[i])
         runs.append(
             {
                 "speed_fps": tp.speed_fps,

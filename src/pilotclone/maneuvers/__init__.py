@@ -1,5 +1,24 @@
-"""Maneuvers: phase machines giving reference body rates, and success criteria."""
+"""Maneuvers: phase machines giving reference body rates, a phase tracker of flown states,
+and success criteria."""
 
-from pilotclone.maneuvers.split_s import ManeuverVerdict, SplitS, SplitSCriteria, assess_split_s
+from pilotclone.maneuvers.split_s import (
+    TRACK_PHASES,
+    ManeuverVerdict,
+    SplitS,
+    SplitSCriteria,
+    SplitSTrack,
+    assess_split_s,
+    body_z_down,
+    track_split_s,
+)
 
-__all__ = ["ManeuverVerdict", "SplitS", "SplitSCriteria", "assess_split_s"]
+__all__ = [
+    "TRACK_PHASES",
+    "ManeuverVerdict",
+    "SplitS",
+    "SplitSCriteria",
+    "SplitSTrack",
+    "assess_split_s",
+    "body_z_down",
+    "track_split_s",
+]
