@@ -18,7 +18,7 @@ def _fly(maneuver, points):
     trims = ac.trim_batch([p[0] for p in points], [p[1] for p in points])
     traj = rollout(ac, ExpertPilot(NDIRateController(ac), maneuver), trims)
     return traj, [
-        assess_split_s(traj.time_s, traj.states[i], traj.load_factor[i], traj.meta["finished"][i])
+        assess_split_s(traj.time_s, traj.states[i], traj.load_factor[i])
         for i in range(traj.batch_size)
     ]
 
@@ -57,3 +57,42 @@ def test_rollout_rejects_bad_lengths(bad: int) -> None:
         rollout(
             ac, ExpertPilot(NDIRateController(ac), SplitS()), [ac.trim(700, 12000)], n_samples=bad
         )
+
+
+class _Recording(ExpertPilot):
+    """The expert, keeping a copy of its controller's internal reference at every step."""
+
+    def __init__(self, *a, **k) -> None:
+        super().__init__(*a, **k)
+        self.seen: list[np.ndarray] = []
+
+    def act(self, t, x, u):
+        cmd = super().act(t, x, u)
+        self.seen.append(self.controller.tracked_reference.copy())
+        return cmd
+
+
+def test_recorded_reference_is_what_the_controller_tracked() -> None:
+    """``reference_rates`` (and the ``*_ref_rps`` columns) hold the controller's reference after
+    protection; the maneuver's own reference is kept beside it (``*_maneuver_rps``). At the
+    slowest, highest point the alpha limit binds in the pull-through, so the two differ."""
+    from pilotclone.data.files import trajectory_table
+
+    ac = F16()
+    trims = ac.trim_batch([600.0, 750.0], [20000.0, 15000.0])
+    pilot = _Recording(NDIRateController(ac), SplitS())
+    traj = rollout(ac, pilot, trims)
+    seen = np.stack(pilot.seen, axis=1)
+    np.testing.assert_array_equal(traj.reference_rates, seen)
+    table = trajectory_table(traj)
+    for j, axis in enumerate("pqr"):
+        np.testing.assert_array_equal(
+            table[f"{axis}_ref_rps"].to_numpy(), traj.reference_rates[:, :, j].ravel()
+        )
+        np.testing.assert_array_equal(
+            table[f"{axis}_maneuver_rps"].to_numpy(), traj.maneuver_rates[:, :, j].ravel()
+        )
+    pull = np.asarray(traj.meta["phase"][0]) == 4
+    cut = traj.maneuver_rates[0, pull, 1] - traj.reference_rates[0, pull, 1]
+    assert np.degrees(cut.max()) > 5.0  # the limiter took more than 5 deg/s off the pull
+    assert np.all(cut >= -1e-12)  # and never added to it

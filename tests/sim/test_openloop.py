@@ -85,7 +85,7 @@ def test_file_reads_back_with_plain_pandas(doublet_traj: Trajectory, tmp_path: P
     # body-axis normal load factor in steady level flight: cos(theta) (about 1 g)
     assert df["an_g"].iloc[0] == pytest.approx(np.cos(df["theta_rad"].iloc[0]), abs=1e-6)
     _, meta = read_trajectory_table(p)
-    assert meta["schema_version"] == 1 and meta["meta"]["aircraft"] == "f16"
+    assert meta["schema_version"] == 2 and meta["meta"]["aircraft"] == "f16"
     assert not list(tmp_path.glob(".*tmp"))  # no temporary left behind
 
 

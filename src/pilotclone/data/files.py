@@ -18,7 +18,8 @@ from pilotclone.atomic import atomic_path
 from pilotclone.errors import PilotcloneError
 from pilotclone.sim.trajectory import Trajectory
 
-SCHEMA_VERSION = 1
+#: 2: ``*_ref_rps`` are the reference tracked after protection; ``*_maneuver_rps`` added
+SCHEMA_VERSION = 2
 
 #: The 13 state columns, in state order (the file also has ``pd_ft`` = -``h_ft``).
 STATE_COLUMNS = (
@@ -59,6 +60,9 @@ def trajectory_table(traj: Trajectory, *, run_ids: list[int] | None = None) -> p
     ref = traj.reference_rates.reshape(b * n, -1)
     for j, name in enumerate(("p_ref_rps", "q_ref_rps", "r_ref_rps")):
         cols[name] = ref[:, j]
+    man = traj.maneuver_rates.reshape(b * n, -1)
+    for j, name in enumerate(("p_maneuver_rps", "q_maneuver_rps", "r_maneuver_rps")):
+        cols[name] = man[:, j]
     lab = traj.expert_label.reshape(b * n, -1)
     for j, name in enumerate(CONTROL_COLUMNS):
         cols[f"expert_{name}"] = lab[:, j]

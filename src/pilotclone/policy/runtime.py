@@ -107,6 +107,10 @@ class PolicyPilot:
         return np.full((self._b, 3), np.nan)
 
     @property
+    def maneuver_rates(self) -> Array:
+        return np.full((self._b, 3), np.nan)
+
+    @property
     def phase(self) -> np.ndarray:
         return np.full(self._b, -1, dtype=np.int8)
 

@@ -13,7 +13,9 @@ from pilotclone.maneuvers.split_s import SplitS
 class ExpertPilot:
     """Pilot protocol over NDI + a maneuver (guided :class:`SplitS` or :class:`Replay`).
 
-    The speed loop holds each run's trim speed around its trim throttle.
+    The speed loop holds each run's trim speed around its trim throttle. ``reference_rates``
+    are what the controller tracked after its envelope protection; ``maneuver_rates`` what the
+    maneuver asked for. The expert labels every step with its own command.
     """
 
     name = "expert"
@@ -22,6 +24,7 @@ class ExpertPilot:
         self.controller = controller
         self.maneuver = maneuver
         self._ref = np.zeros((0, 3))
+        self._cmd = np.zeros((0, 4))
         self._speed = np.zeros(0)
         self._thr = np.zeros(0)
 
@@ -31,14 +34,27 @@ class ExpertPilot:
         self._speed = x0[:, 0].copy()
         self._thr = np.array([tp.controls[0] for tp in trims])
         self._ref = np.zeros((x0.shape[0], 3))
+        self._cmd = np.full((x0.shape[0], 4), np.nan)
+        self.controller.tracked_reference = np.zeros((x0.shape[0], 3))
 
     def act(self, t: float, x: Array, u: Array) -> Array:
         self._ref = self.maneuver.advance(t, x)
-        return self.controller.command(x, u, self._ref, self._speed, self._thr)
+        self._cmd = self.controller.command(x, u, self._ref, self._speed, self._thr)
+        return self._cmd
 
     @property
     def reference_rates(self) -> Array:
+        """The rates the controller tracked after protection, (B, 3) rad/s."""
+        return self.controller.tracked_reference
+
+    @property
+    def maneuver_rates(self) -> Array:
+        """The maneuver's reference before protection, (B, 3) rad/s."""
         return self._ref
+
+    @property
+    def expert_label(self) -> Array:
+        return self._cmd
 
     @property
     def phase(self) -> np.ndarray:

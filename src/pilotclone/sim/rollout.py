@@ -6,7 +6,7 @@ import numpy as np
 
 from pilotclone.aircraft.base import N_CONTROLS, N_STATES, Aircraft, TrimPoint
 from pilotclone.errors import SimulationDivergedError
-from pilotclone.sim.pilot import Pilot
+from pilotclone.sim.pilot import Pilot, expert_label, flying, pilot_names
 from pilotclone.sim.trajectory import Trajectory
 
 #: Samples per run and sample period of the demonstrations (thesis: 705 samples per run).
@@ -72,6 +72,9 @@ def rollout(
     applied = np.full((b, n_samples, N_CONTROLS), np.nan)
     nz = np.full((b, n_samples), np.nan)
     refs = np.full((b, n_samples, 3), np.nan)
+    man = np.full((b, n_samples, 3), np.nan)
+    labels = np.full((b, n_samples, N_CONTROLS), np.nan)
+    who = np.zeros((b, n_samples), dtype=np.int8)
     phases = np.full((b, n_samples), -1, dtype=np.int8)
     x = np.array(aircraft.state)
     u = np.array(aircraft.controls)
@@ -81,6 +84,9 @@ def rollout(
         states[alive, i], applied[alive, i] = x[alive], u[alive]
         nz[alive, i] = aircraft.load_factor[alive]
         cmds[alive, i], refs[alive, i] = cmd[alive], pilot.reference_rates[alive]
+        man[alive, i] = pilot.maneuver_rates[alive]
+        labels[alive, i] = expert_label(pilot, b)[alive]
+        who[alive, i] = flying(pilot, b)[alive]
         phases[alive, i] = pilot.phase[alive]
         if i == n_samples - 1:
             break
@@ -93,9 +99,10 @@ def rollout(
         controls=applied,
         load_factor=nz,
         reference_rates=refs,
-        pilot=np.zeros((b, n_samples), dtype=np.int8),
-        expert_label=cmds if pilot.name == "expert" else np.full_like(cmds, np.nan),
-        pilot_names=(pilot.name,),
+        maneuver_rates=man,
+        pilot=who,
+        expert_label=labels,
+        pilot_names=pilot_names(pilot),
         meta={
             "aircraft": aircraft.name,
             "maneuver": maneuver,

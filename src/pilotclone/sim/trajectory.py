@@ -27,8 +27,10 @@ class Trajectory:
     * ``commands`` (B, T, 4): what the pilot commanded at each sample (throttle 0..1, deg);
     * ``controls`` (B, T, 4): what was applied (actuator positions) at each sample;
     * ``load_factor`` (B, T): normal load factor, g (+1 in level flight);
-    * ``reference_rates`` (B, T, 3): (p, q, r) reference of the rate controller, rad/s (NaN
-      where there is none, e.g. open-loop input);
+    * ``reference_rates`` (B, T, 3): (p, q, r) reference the rate controller tracked, after its
+      envelope protection, rad/s (NaN where there is none, e.g. open-loop input);
+    * ``maneuver_rates`` (B, T, 3): the maneuver's own reference before protection (NaN where
+      there is none; NaN throughout when not given);
     * ``pilot`` (B, T) int: index into ``pilot_names`` of who flew each step;
     * ``expert_label`` (B, T, 4): the expert's command where it was asked (NaN elsewhere).
 
@@ -46,6 +48,7 @@ class Trajectory:
     expert_label: Array
     pilot_names: tuple[str, ...] = ("expert",)
     meta: dict[str, Any] = field(default_factory=dict)
+    maneuver_rates: Array | None = None
 
     def __post_init__(self) -> None:
         t = _frozen(self.time_s)
@@ -62,11 +65,14 @@ class Trajectory:
             )
         b = states.shape[0]
         object.__setattr__(self, "states", states)
+        if self.maneuver_rates is None:
+            object.__setattr__(self, "maneuver_rates", np.full((b, n_t, 3), np.nan))
         expect = {
             "commands": (b, n_t, N_CONTROLS),
             "controls": (b, n_t, N_CONTROLS),
             "load_factor": (b, n_t),
             "reference_rates": (b, n_t, 3),
+            "maneuver_rates": (b, n_t, 3),
             "expert_label": (b, n_t, N_CONTROLS),
         }
         for name, shape in expect.items():
