@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pilotclone.aircraft.attitude import euler_to_dcm
 from pilotclone.aircraft.base import Array
 
 G_FPS2 = 32.17
@@ -39,12 +40,16 @@ class SplitS:
     transition_s: float = 1.0
     transition_theta_rad: float = math.radians(5.0)
     roll_rate_rps: float = math.radians(150.0)
+    #: time (s) before inverted at which the roll rate is taken off (the roll-out lead)
+    roll_lead_s: float = 0.2
     pull_rate_rps: float = math.radians(25.0)
     k_attitude: float = 2.0
     k_gamma: float = 1.5
     recovery_s: float = 2.0
     k_heading: float = 1.0
     max_recovery_bank_rad: float = math.radians(30.0)
+    #: yaw-rate gain on sideslip, rad/s per rad (beta decays at about this rate)
+    k_beta: float = 1.0
     phase: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
     _t_recovery: Array = field(default_factory=lambda: np.zeros(0))
     _dived: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
@@ -71,15 +76,17 @@ class SplitS:
         ph[(ph == 0) & (t >= self.trim_s)] = 1
         ph[(ph == 1) & (t >= self.trim_s + self.level_s)] = 2
         ph[(ph == 2) & (t >= self.trim_s + self.level_s + self.transition_s)] = 3
-        ph[(ph == 3) & (np.cos(phi) < math.cos(math.radians(175.0)))] = 4
+        # roll out with a lead: the rate loop takes about roll_lead_s to stop the roll, so the
+        # pull begins that much roll angle before inverted (at least 5 deg before)
+        lead = np.clip(np.abs(x[:, 6]) * self.roll_lead_s, math.radians(5.0), math.radians(60.0))
+        ph[(ph == 3) & (math.pi - np.abs(phi) <= lead)] = 4
         self._dived |= (ph == 4) & (gamma < math.radians(-30.0))
         done_loop = (ph == 4) & self._dived & (np.cos(phi) > 0.0) & (gamma > math.radians(-5.0))
         self._t_recovery[done_loop] = t
         ph[done_loop] = 5
         ph[(ph == 5) & (t >= self._t_recovery + self.recovery_s)] = len(PHASES)
 
-        # lift vector in the vertical plane, upright or inverted
-        wings = -np.sin(phi) * np.sign(np.cos(phi) + 1e-12)
+        wings = self._plane_roll_error(x)
         ref = np.zeros((x.shape[0], 3))
         level = (ph == 1) | (ph == 0)
         ref[level, 0] = self.k_attitude * wings[level]
@@ -102,8 +109,27 @@ class SplitS:
         turn = G_FPS2 * np.tan(phi[m]) / x[m, 0]  # heading rate of a level coordinated turn
         ref[m, 1] = self.k_gamma * (-gamma[m]) + turn * np.sin(phi[m]) * np.cos(theta[m])
         ref[m, 2] = turn * np.cos(phi[m]) * np.cos(theta[m])
+        # yaw into the sideslip (weathercock): the rate loop alone would hold r and let beta
+        # from the roll linger through the pull-through
+        ref[:, 2] += self.k_beta * x[:, 2]
         ref[ph == 0] = 0.0
         return ref
+
+    def _plane_roll_error(self, x: Array) -> Array:
+        """Roll angle (rad, -90..90 deg) that puts the lift vector back into the vertical plane
+        of the initial heading, upright or inverted, whichever is nearer.
+
+        With ``n`` the horizontal normal of that plane and ``y_b``, ``z_b`` the body axes in
+        the local frame, rolling at ``p`` changes ``z_b . n`` at ``-p (y_b . n)``; the error is
+        ``atan((z_b . n) / (y_b . n))``. In level flight it is ``-phi``; unlike ``phi`` it is
+        continuous through the vertical, where the Euler angles flip by 180 deg.
+        """
+        c = euler_to_dcm(x[:, 3], x[:, 4], x[:, 5])
+        n = np.stack([-np.sin(self._psi0), np.cos(self._psi0), np.zeros_like(self._psi0)], 1)
+        y_n = np.einsum("bi,bi->b", c[:, :, 1], n)
+        z_n = np.einsum("bi,bi->b", c[:, :, 2], n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.arctan(np.where(y_n == 0.0, np.sign(z_n) * np.inf, z_n / y_n))
 
 
 @dataclass(frozen=True)
