@@ -3,7 +3,8 @@
 On disk (``OUT`` is the ``--out`` folder)::
 
     OUT/demos/demos.parquet   one row per sample of every run (columns below), all runs
-    OUT/demos/manifest.json   what was asked, trim failures, per-run verdicts; written last
+    OUT/demos/manifest.json   what was asked, trim failures, per-run verdicts and command
+                              smoothness (``sim.smoothness``); written last
 
 Both files are written atomically (temporary name, then rename), the manifest after the data:
 an interrupted ``demos`` leaves either the previous complete dataset or none, never a partial
@@ -14,7 +15,9 @@ Columns: ``run_id, time_s``, the states (``vt_fps, alpha_rad, beta_rad, phi_rad,
 psi_rad, p_rps, q_rps, r_rps, pn_ft, pe_ft, pd_ft, h_ft, power_pct``), ``an_g`` (body-axis normal
 load factor, g, = cos(theta) in level flight), the applied controls (``throttle, elevator_deg,
 aileron_deg, rudder_deg``: actuator positions), the expert's commands (``cmd_*``, the training
-label), the reference rates (``p_ref_rps`` ...), ``phase``, ``pilot``, the trim point
+label), the reference rates the controller tracked after its envelope protection
+(``p_ref_rps`` ...) and the maneuver's own reference (``p_maneuver_rps`` ...), ``phase``,
+``pilot``, the trim point
 (``trim_speed_fps, trim_altitude_ft``) and ``success``.
 """
 
@@ -94,6 +97,7 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
     from pilotclone.maneuvers.replay import RateProfile, Replay
     from pilotclone.sim.expert import ExpertPilot
     from pilotclone.sim.rollout import rollout
+    from pilotclone.sim.smoothness import split_s_smoothness
 
     ac = get_aircraft(spec.aircraft, xcg=spec.xcg)
     sp = [spec.speeds_fps[i] for i in idx]
@@ -127,6 +131,7 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
         substeps=spec.substeps,
         maneuver=spec.maneuver,
     )
+    smooth = split_s_smoothness(traj)
     runs = []
     for j, i in enumerate(kept):
         v = assess_split_s(traj.time_s, traj.states[j], traj.load_factor[j])
@@ -138,6 +143,7 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
                 "success": v.success,
                 "failed": v.failed(),
                 "criteria": v.criteria,
+                "smoothness": smooth.run(j),
             }
         )
     table = trajectory_table(traj, run_ids=kept)
@@ -209,11 +215,22 @@ def write_demos(result: DemoResult, out: str | Path) -> tuple[Path, Path]:
         "n_rows": result.table.num_rows,
         "success_rate": result.success_rate,
         "failed_runs": [r["run_id"] for r in result.runs if not r["success"]],
+        "worst_smoothness": _worst_smoothness(result.runs),
         "skipped_points": result.skipped,
         "runs": result.runs,
     }
     write_text_atomic(d / "manifest.json", json.dumps(manifest, indent=1, default=json_default))
     return data, d / "manifest.json"
+
+
+def _worst_smoothness(runs: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The largest value of each smoothness figure over the runs (None where none is finite)."""
+    keys = {k for r in runs for k in r.get("smoothness", {})}
+    out: dict[str, float | None] = {}
+    for k in sorted(keys):
+        v = [r["smoothness"][k] for r in runs if r["smoothness"].get(k) is not None]
+        out[k] = max(v) if v else None
+    return out
 
 
 class DemosNotFoundError(PilotcloneError, FileNotFoundError):

@@ -1,21 +1,31 @@
-"""Closed-loop evaluation of a learned pilot against the expert from the same trim points."""
+"""Closed-loop evaluation of any pilot against the expert from the same trim points.
+
+:func:`evaluate_pilot` takes a :class:`~pilotclone.sim.pilot.Pilot` (the expert, a learned
+pilot, the Limit-DAgger gate, ...), never a checkpoint; results are typed
+(:class:`Evaluation`, :class:`RunEvaluation`) and become JSON only at the edge (``to_dict``).
+"""
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pilotclone.aircraft import get_aircraft
+from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.control import NDIRateController
 from pilotclone.maneuvers import SplitS, assess_split_s
+from pilotclone.maneuvers.split_s import TRACK_PHASES, ManeuverVerdict, track_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint
 from pilotclone.policy.runtime import PolicyPilot
 from pilotclone.sim.expert import ExpertPilot
+from pilotclone.sim.pilot import Pilot
 from pilotclone.sim.rollout import rollout
+from pilotclone.sim.smoothness import split_s_smoothness
 from pilotclone.sim.trajectory import Trajectory
 
 #: A learned pilot has departed from the expert once its attitude differs by more than this...
@@ -89,6 +99,9 @@ def compare_runs(policy: Trajectory, expert: Trajectory, limits) -> list[dict[st
                 | (np.abs(np.degrees(xp[:, 6:9] - xe[:, 6:9])) > DEPARTURE_RATE_DPS).any(axis=1)
             )
         first = int(np.argmax(depart)) if depart.any() else None
+        phase = None
+        if first is not None:
+            phase = TRACK_PHASES[int(track_split_s(expert.time_s, xe).phase[first])]
         loss_p = float(xp[0, 11] - np.min(xp[ok, 11]))
         loss_e = float(xe[0, 11] - np.nanmin(xe[:, 11]))
         out.append(
@@ -103,10 +116,156 @@ def compare_runs(policy: Trajectory, expert: Trajectory, limits) -> list[dict[st
                 "expert_altitude_loss_ft": loss_e,
                 "altitude_loss_difference_ft": loss_p - loss_e,
                 "departure_time_s": None if first is None else float(t[first]),
+                # the expert's phase (by the tracker) when this run left it
+                "departure_phase": phase,
                 "diverged": bool(not ok.all()),
             }
         )
     return out
+
+
+@dataclass(frozen=True)
+class RunEvaluation:
+    """One run of a pilot against the expert from the same trim point."""
+
+    speed_fps: float
+    altitude_ft: float
+    verdict: ManeuverVerdict
+    expert_verdict: ManeuverVerdict
+    distances: dict[str, Any]
+    smoothness: dict[str, float | None]
+
+    @property
+    def success(self) -> bool:
+        return self.verdict.success
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "speed_fps": self.speed_fps,
+            "altitude_ft": self.altitude_ft,
+            "success": self.verdict.success,
+            "failed": self.verdict.failed(),
+            "criteria": self.verdict.criteria,
+            "expert_success": self.expert_verdict.success,
+            **self.distances,
+            "smoothness": self.smoothness,
+        }
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A pilot flown in closed loop from a batch of trim points, judged by the maneuver's
+    verdict and compared with the guided expert from the same points."""
+
+    pilot: str
+    maneuver: str
+    runs: tuple[RunEvaluation, ...]
+    skipped: tuple[dict[str, Any], ...] = ()
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean([r.success for r in self.runs])) if self.runs else 0.0
+
+    @property
+    def n_success(self) -> int:
+        return int(sum(r.success for r in self.runs))
+
+    def failures_by_criterion(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for r in self.runs:
+            for k in r.verdict.failed():
+                out[k] = out.get(k, 0) + 1
+        return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+    def to_dict(self) -> dict[str, Any]:
+        runs = [r.to_dict() for r in self.runs]
+        dep = [r["departure_phase"] for r in runs if r["departure_phase"] is not None]
+        return {
+            "pilot": self.pilot,
+            "maneuver": self.maneuver,
+            "success_rate": self.success_rate,
+            "n_success": self.n_success,
+            "expert_success_rate": (
+                float(np.mean([r["expert_success"] for r in runs])) if runs else 0.0
+            ),
+            "n_runs": len(runs),
+            "skipped_points": list(self.skipped),
+            "median_position_rmse_ft": _median(runs, "position_rmse_ft"),
+            "median_euler_rmse_deg": _median(runs, "euler_rmse_deg"),
+            "median_attitude_rmse_deg": _median(runs, "attitude_rmse_deg"),
+            "median_rate_rmse_dps": _median(runs, "rate_rmse_dps"),
+            "median_command_rmse": _median(runs, "command_rmse"),
+            "departed_runs": int(sum(r["departure_time_s"] is not None for r in runs)),
+            "median_departure_time_s": _median(runs, "departure_time_s"),
+            "departure_phases": {p: dep.count(p) for p in TRACK_PHASES if p in dep},
+            "diverged_runs": int(sum(r["diverged"] for r in runs)),
+            "failures_by_criterion": self.failures_by_criterion(),
+            "worst_elevator_residual_deg": _max(
+                [r["smoothness"]["elevator_residual_deg"] for r in runs]
+            ),
+            "runs": runs,
+        }
+
+
+def trim_points(
+    aircraft: Aircraft, speeds_fps: list[float], altitudes_ft: list[float]
+) -> tuple[list[TrimPoint], list[dict[str, Any]]]:
+    """Trim every point that can be trimmed; the others are reported with their reason."""
+    errors: list[tuple[int, str]] = []
+    pts = aircraft.trim_batch(speeds_fps, altitudes_ft, strict=False, errors=errors)
+    skipped = [
+        {"speed_fps": speeds_fps[i], "altitude_ft": altitudes_ft[i], "error": msg}
+        for i, msg in errors
+    ]
+    return [p for p in pts if p is not None], skipped
+
+
+def fly_expert(aircraft: Aircraft, trims: list[TrimPoint]) -> Trajectory:
+    """The guided NDI expert's Split-S from ``trims``: the reference every pilot is compared
+    with."""
+    return rollout(
+        aircraft, ExpertPilot(NDIRateController(aircraft), SplitS()), trims, maneuver="split-s"
+    )
+
+
+def evaluate_pilot(
+    pilot: Pilot,
+    aircraft: Aircraft,
+    trims: list[TrimPoint],
+    *,
+    expert: Trajectory | None = None,
+    skipped: list[dict[str, Any]] | None = None,
+) -> tuple[Evaluation, Trajectory, Trajectory]:
+    """Fly any ``pilot`` (the expert, a learned pilot, a gated pilot, ...) from ``trims`` on
+    ``aircraft``; judge each run by the Split-S verdict (the tracker decides "finished" from
+    the flown states, for every pilot alike) and compare it with the guided expert's flight
+    from the same point (``expert``, flown here when not given). Returns the evaluation and
+    both trajectories."""
+    if expert is None:
+        expert = fly_expert(aircraft, trims)
+    elif expert.batch_size != len(trims):
+        raise ValueError(
+            f"the expert reference has {expert.batch_size} runs, the trim points {len(trims)}"
+        )
+    flown = rollout(aircraft, pilot, trims, maneuver="split-s")
+    dist = compare_runs(flown, expert, aircraft.control_limits)
+    smooth = split_s_smoothness(flown)
+    runs = []
+    for i, tp in enumerate(trims):
+        runs.append(
+            RunEvaluation(
+                speed_fps=tp.speed_fps,
+                altitude_ft=tp.altitude_ft,
+                verdict=assess_split_s(flown.time_s, flown.states[i], flown.load_factor[i]),
+                expert_verdict=assess_split_s(
+                    expert.time_s, expert.states[i], expert.load_factor[i]
+                ),
+                distances=dist[i],
+                smoothness=smooth.run(i),
+            )
+        )
+    ev = Evaluation(pilot.name, "split-s", tuple(runs), tuple(skipped or ()))
+    return ev, flown, expert
 
 
 def evaluate_policy(
@@ -117,52 +276,19 @@ def evaluate_policy(
     aircraft: str = "f16",
     xcg: float = 0.35,
 ) -> tuple[dict[str, Any], Trajectory, Trajectory]:
-    """Fly the policy and the guided expert from the same trim points; the report and both
-    trajectories."""
+    """Fly a policy checkpoint and the guided expert from the same trim points: the report
+    (JSON-ready dict) and both trajectories. A thin wrapper of :func:`evaluate_pilot`."""
     ac = get_aircraft(aircraft, xcg=xcg)
-    errors: list[tuple[int, str]] = []
-    pts = ac.trim_batch(speeds_fps, altitudes_ft, strict=False, errors=errors)
-    skipped = [
-        {"speed_fps": speeds_fps[i], "altitude_ft": altitudes_ft[i], "error": msg}
-        for i, msg in errors
-    ]
-    trims = [p for p in pts if p is not None]
-    expert = rollout(ac, ExpertPilot(NDIRateController(ac), SplitS()), trims, maneuver="split-s")
-    pilot = PolicyPilot.for_aircraft(ckpt, ac)
-    flown = rollout(ac, pilot, trims, maneuver="split-s")
-    dist = compare_runs(flown, expert, ac.control_limits)
-    runs = []
-    for i, tp in enumerate(trims):
-        v = assess_split_s(flown.time_s, flown.states[i], flown.load_factor[i])
-        ve = assess_split_s(expert.time_s, expert.states[i], expert.load_factor[i])
-        runs.append(
-            {
-                "speed_fps": tp.speed_fps,
-                "altitude_ft": tp.altitude_ft,
-                "success": v.success,
-                "failed": v.failed(),
-                "criteria": v.criteria,
-                "expert_success": ve.success,
-                **dist[i],
-            }
-        )
-    ok = [r["success"] for r in runs]
-    report = {
-        "success_rate": float(np.mean(ok)) if ok else 0.0,
-        "expert_success_rate": float(np.mean([r["expert_success"] for r in runs])) if runs else 0.0,
-        "n_runs": len(runs),
-        "skipped_points": skipped,
-        "median_position_rmse_ft": _median(runs, "position_rmse_ft"),
-        "median_euler_rmse_deg": _median(runs, "euler_rmse_deg"),
-        "median_attitude_rmse_deg": _median(runs, "attitude_rmse_deg"),
-        "median_rate_rmse_dps": _median(runs, "rate_rmse_dps"),
-        "median_command_rmse": _median(runs, "command_rmse"),
-        "departed_runs": int(sum(r["departure_time_s"] is not None for r in runs)),
-        "median_departure_time_s": _median(runs, "departure_time_s"),
-        "diverged_runs": int(sum(r["diverged"] for r in runs)),
-        "runs": runs,
-    }
-    return report, flown, expert
+    trims, skipped = trim_points(ac, speeds_fps, altitudes_ft)
+    ev, flown, expert = evaluate_pilot(
+        PolicyPilot.for_aircraft(ckpt, ac), ac, trims, skipped=skipped
+    )
+    return ev.to_dict(), flown, expert
+
+
+def _max(v: list[float | None]) -> float | None:
+    f = [x for x in v if x is not None and np.isfinite(x)]
+    return float(max(f)) if f else None
 
 
 def _median(runs: list[dict], key: str) -> float | None:
