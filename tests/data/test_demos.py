@@ -70,7 +70,7 @@ def test_thesis56_schema_and_counts(thesis56: Path) -> None:
     m = load_manifest(thesis56)
     assert m["n_runs"] == 56 and m["n_rows"] == 39480 and m["failed_runs"] == []
     meta = json.loads(pq.read_schema(thesis56 / "demos" / "demos.parquet").metadata[b"pilotclone"])
-    assert meta["schema_version"] == 1
+    assert meta["schema_version"] == 2
 
 
 def test_interrupted_write_leaves_previous_dataset(thesis56: Path, monkeypatch) -> None:

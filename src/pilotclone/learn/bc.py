@@ -31,7 +31,7 @@ import torch
 
 from pilotclone.aircraft.base import ControlLimits
 from pilotclone.atomic import write_text_atomic
-from pilotclone.data.features import feature_names
+from pilotclone.data.features import feature_names, scaler_ranges
 from pilotclone.data.windows import (
     ACTUATORS,
     MinMaxScaler,
@@ -146,7 +146,7 @@ def train(
         runs = runs.subset(np.flatnonzero(runs.success))
     tr, va, te = split_runs(runs.n_runs, seed=config.split_seed)
     train_runs, val_runs, test_runs = runs.subset(tr), runs.subset(va), runs.subset(te)
-    scaler = MinMaxScaler.fit(train_runs.features)
+    scaler = MinMaxScaler.fit(train_runs.features, fixed=scaler_ranges(config.feature_set))
     w = config.window
     ws_tr = WindowSet.build(train_runs, scaler, w)
     ws_va = WindowSet.build(val_runs, scaler, w)
