@@ -142,7 +142,7 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
                 "altitude_ft": trims[j].altitude_ft,
                 "success": v.success,
                 "failed": v.failed(),
-                "criteria": v.criteria,
+                "criteria": v.to_dict()["criteria"],
                 "smoothness": smooth.run(j),
             }
         )

@@ -145,7 +145,7 @@ class RunEvaluation:
             "altitude_ft": self.altitude_ft,
             "success": self.verdict.success,
             "failed": self.verdict.failed(),
-            "criteria": self.verdict.criteria,
+            "criteria": self.verdict.to_dict()["criteria"],
             "expert_success": self.expert_verdict.success,
             **self.distances,
             "smoothness": self.smoothness,
