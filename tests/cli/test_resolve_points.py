@@ -1,0 +1,80 @@
+"""Trim points from a grid name or from speeds x altitudes (``pilotclone.sim.grids``)."""
+
+from __future__ import annotations
+
+import pytest
+
+from pilotclone.errors import PilotcloneError, UnknownNameError
+from pilotclone.sim.grids import (
+    DEFAULT_GRID,
+    GridSpecError,
+    TrimPoints,
+    grid_names,
+    parse_values,
+    resolve_points,
+)
+
+
+def test_a_named_grid_and_the_default() -> None:
+    p = resolve_points("heldout72")
+    assert isinstance(p, TrimPoints) and p.name == "heldout72"
+    assert len(p.speeds_fps) == len(p.altitudes_ft) == 72
+    assert all(isinstance(v, float) for v in p.speeds_fps + p.altitudes_ft)
+    d = resolve_points()
+    assert d.name == DEFAULT_GRID == "thesis56" and len(d.speeds_fps) == 56
+    assert resolve_points(default="thesis147").name == "thesis147"
+    assert resolve_points("").name == DEFAULT_GRID  # an empty name means none, as before
+
+
+def test_speeds_times_altitudes_speed_major() -> None:
+    s, a, name = resolve_points(None, "600,700", "10000:12000:1000")
+    assert name == "custom"
+    assert s == [600.0, 600.0, 600.0, 700.0, 700.0, 700.0]
+    assert a == [10000.0, 11000.0, 12000.0] * 2
+
+
+def test_speeds_and_altitudes_win_over_a_grid() -> None:
+    p = resolve_points("thesis147", "650", "15000")
+    assert p == TrimPoints([650.0], [15000.0], "custom")
+
+
+def test_unknown_grid_names_the_valid_ones() -> None:
+    with pytest.raises(UnknownNameError) as e:
+        resolve_points("big")
+    assert str(e.value) == "unknown grid 'big'; valid: thesis56, thesis147, heldout72"
+    assert e.value.valid == tuple(grid_names())
+
+
+@pytest.mark.parametrize(("speeds", "altitudes"), [("700", None), (None, "15000")])
+def test_speeds_without_altitudes_or_the_reverse(speeds, altitudes) -> None:
+    with pytest.raises(GridSpecError) as e:
+        resolve_points("thesis56", speeds, altitudes)
+    assert str(e.value) == "give both --speeds and --altitudes (or a --grid)"
+
+
+@pytest.mark.parametrize(
+    ("speeds", "altitudes", "bad"),
+    [
+        ("7x0", "15000", "--speeds"),
+        ("900:600:50", "15000", "--speeds"),
+        ("700", "10000:20000:0", "--altitudes"),
+        ("700", ",", "--altitudes"),
+        ("nan", "15000", "--speeds"),
+    ],
+)
+def test_a_malformed_list_names_its_option_and_the_accepted_forms(speeds, altitudes, bad) -> None:
+    with pytest.raises(GridSpecError) as e:
+        resolve_points(None, speeds, altitudes)
+    text = speeds if bad == "--speeds" else altitudes
+    assert str(e.value) == (
+        f"{bad}: expected a comma list (600,650) or start:stop:step with step > 0 "
+        f"(600:900:50), got {text!r}"
+    )
+
+
+def test_grid_spec_error_is_a_value_error_and_a_pilotclone_error() -> None:
+    # parse_values' callers catch ValueError; the command line catches PilotcloneError
+    with pytest.raises(ValueError, match="start:stop:step"):
+        parse_values("600:900:-50", "--speeds")
+    assert issubclass(GridSpecError, PilotcloneError)
+
