@@ -169,7 +169,7 @@ def test_train_option_defaults_are_the_policy_config_defaults() -> None:
     # not drift from PolicyConfig's
     import inspect
 
-    from pilotclone.cli import train
+    from pilotclone.cli.train import train
     from pilotclone.policy import PolicyConfig
 
     cfg = PolicyConfig()
@@ -178,3 +178,14 @@ def test_train_option_defaults_are_the_policy_config_defaults() -> None:
     for opt in ("features", "window", "hidden", "pred_layers", "max_epochs", "patience",
                 "batch_size", "lr", "seed", "include_failed"):  # fmt: skip
         assert params[opt].default == getattr(cfg, names.get(opt, opt)), opt
+
+
+def test_evaluate_expert_prints_the_summary() -> None:
+    import re
+
+    r = runner.invoke(app, ["evaluate", "--speeds", "700", "--altitudes", "15000"])
+    assert r.exit_code == 0, r.output
+    # (rich's progress bar leaves an empty line when the output is not a terminal)
+    head, run = r.output.strip("\n").splitlines()
+    assert re.fullmatch(r"expert split-s \(guided\): success rate (0|100)% over 1 runs", head)
+    assert re.fullmatch(r"  (ok  |FAIL)    700 ft/s   15000 ft(  failed: .+)?", run), run

@@ -1,0 +1,49 @@
+"""The ``pilotclone`` command line (thin: parses options, calls the library, prints results).
+
+One module per command group — :mod:`~pilotclone.cli.sim` (``trim``, ``simulate``),
+:mod:`~pilotclone.cli.demos` (``demos``, ``plot demos``), :mod:`~pilotclone.cli.train`,
+:mod:`~pilotclone.cli.evaluate`, :mod:`~pilotclone.cli.bench` (``bench sim|demos|policy``)
+— with the option types they share in :mod:`~pilotclone.cli.options` and the one error
+handler in :mod:`~pilotclone.cli.errors`.
+This module builds :data:`app` and registers every command; heavy libraries (torch,
+matplotlib) are imported only by the command that needs them.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from pilotclone.cli import bench, demos, evaluate, sim, train
+
+app = typer.Typer(
+    help="pilotclone: learn an expert pilot from demonstrations and fly it in closed loop.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+bench_app = typer.Typer(
+    help="Benchmarks (speed figures with ratios to peers).", no_args_is_help=True
+)
+app.add_typer(bench_app, name="bench")
+plot_app = typer.Typer(help="Figures from files a command wrote.", no_args_is_help=True)
+app.add_typer(plot_app, name="plot")
+
+app.command()(sim.trim)
+app.command()(sim.simulate)
+app.command()(demos.demos)
+plot_app.command("demos")(demos.plot_demos)
+app.command()(train.train)
+app.command()(evaluate.evaluate)
+bench_app.command("sim")(bench.bench_sim)
+bench_app.command("demos")(bench.bench_demos)
+bench_app.command("policy")(bench.bench_policy)
+
+
+def main() -> None:  # pragma: no cover
+    """Console-script entry point."""
+    sys.exit(app())
+
+
+__all__ = ["app", "main"]

@@ -1,0 +1,42 @@
+"""``pilotclone bench sim|demos|policy``: speed figures, with ratios to peers."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+
+from pilotclone.cli.errors import user_errors
+from pilotclone.cli.options import AsJson, GridBench, PolicyBench
+
+
+@user_errors()
+def bench_sim(as_json: AsJson = False) -> None:
+    """Native F-16 simulation speed against JSBSim's stock f16, measured in the same run."""
+    from pilotclone.bench.sim import format_sim_benchmark, run_sim_benchmark
+
+    r = run_sim_benchmark()
+    typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_sim_benchmark(r))
+
+
+@user_errors()
+def bench_demos(grid: GridBench = "thesis56", as_json: AsJson = False) -> None:
+    """Seconds to produce a demonstration dataset (1 and 2 processes)."""
+    from pilotclone.bench.demos import format_demos_benchmark, run_demos_benchmark
+
+    r = run_demos_benchmark(grid)
+    typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_demos_benchmark(r))
+
+
+@user_errors()
+def bench_policy(
+    policy: PolicyBench = None,
+    full: Annotated[bool, typer.Option(help="Train to early stop (minutes).")] = False,
+    as_json: AsJson = False,
+) -> None:
+    """Training time, per-step inference latency (1 thread) and closed-loop rollout time."""
+    from pilotclone.bench.policy import format_policy_benchmark, run_policy_benchmark
+
+    r = run_policy_benchmark(policy=policy, full=full)
+    typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_policy_benchmark(r))

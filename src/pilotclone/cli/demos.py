@@ -1,0 +1,96 @@
+"""``pilotclone demos`` and ``pilotclone plot demos``: the expert's demonstration dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from pilotclone.cli.errors import user_errors
+from pilotclone.cli.options import (
+    Aircraft,
+    Altitudes,
+    ExpertMode,
+    Grid,
+    Maneuver,
+    OutDemos,
+    Rates,
+    Speeds,
+    Workers,
+    Xcg,
+)
+
+if TYPE_CHECKING:
+    from pilotclone.data.demos import DemoResult, DemoSpec
+
+
+def fly_with_progress(
+    spec: DemoSpec, *, workers: int = 1, strict: bool = False, quiet: bool = False
+) -> DemoResult:
+    """:func:`~pilotclone.data.demos.generate_demos` with a progress bar on the terminal
+    (none with ``quiet``)."""
+    from rich.progress import Progress
+
+    from pilotclone.data.demos import generate_demos
+
+    with Progress(disable=quiet, transient=True) as bar:
+        task = bar.add_task(
+            f"{spec.maneuver} ({spec.mode}) from {len(spec.speeds_fps)} trim points", total=None
+        )
+
+        def tick(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        return generate_demos(spec, workers=workers, strict=strict, progress=tick)
+
+
+@user_errors()
+def demos(
+    out: OutDemos,
+    aircraft: Aircraft = "f16",
+    maneuver: Maneuver = "split-s",
+    mode: ExpertMode = "guided",
+    rates: Rates = None,
+    grid: Grid = None,
+    speeds: Speeds = None,
+    altitudes: Altitudes = None,
+    xcg: Xcg = 0.35,
+    workers: Workers = 1,
+    strict: Annotated[bool, typer.Option(help="Fail on a point that cannot be trimmed.")] = False,
+) -> None:
+    """Fly the expert from every trim point of a grid and write the demonstration dataset."""
+    from pilotclone.data.demos import write_demos
+    from pilotclone.evaluate.runs import expert_demo_spec
+    from pilotclone.sim.grids import resolve_points
+
+    points = resolve_points(grid, speeds, altitudes)
+    spec = expert_demo_spec(
+        points, aircraft=aircraft, xcg=xcg, maneuver=maneuver, mode=mode, rates=rates
+    )
+    res = fly_with_progress(spec, workers=workers, strict=strict)
+    for sk in res.skipped:
+        typer.echo(f"skipped: {sk['error']}", err=True)
+    data, manifest = write_demos(res, out)
+    failed = [(r["speed_fps"], r["altitude_ft"], r["failed"]) for r in res.runs if not r["success"]]
+    typer.echo(
+        f"{res.n_runs} runs x {res.spec.n_samples} samples = {res.table.num_rows} rows -> {data}"
+    )
+    ok = res.n_runs - len(failed)
+    typer.echo(f"expert succeeded in {ok}/{res.n_runs} runs")
+    if failed:
+        typer.echo(f"failed runs (kept, flagged success=false): {failed}")
+    typer.echo(f"manifest: {manifest}")
+
+
+@user_errors()
+def plot_demos(
+    run_dir: Annotated[Path, typer.Argument(help="Run folder written by `pilotclone demos`.")],
+) -> None:
+    """Dataset figures (thesis Figs. 3.2-3.4 and 3-D trajectories) into RUN_DIR/figures/."""
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.evaluate.plots import plot_demos as draw
+
+    load_manifest(run_dir)
+    for p in draw(run_dir / "demos" / "demos.parquet", run_dir / "figures"):
+        typer.echo(str(p))
