@@ -77,4 +77,3 @@ def test_grid_spec_error_is_a_value_error_and_a_pilotclone_error() -> None:
     with pytest.raises(ValueError, match="start:stop:step"):
         parse_values("600:900:-50", "--speeds")
     assert issubclass(GridSpecError, PilotcloneError)
-
