@@ -158,6 +158,7 @@ def test_every_command_uses_the_handler() -> None:
         "plot demos",
         "train",
         "evaluate",
+        "convert-checkpoint",
         "bench sim",
         "bench demos",
         "bench policy",

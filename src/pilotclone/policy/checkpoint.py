@@ -238,8 +238,8 @@ def _legacy_error(path: Path) -> CheckpointError:
         f"{path}: a pickled checkpoint (torch.save), the format of pilotclone before "
         f"checkpoint format {FORMAT_VERSION}; it is not read, since unpickling a file can "
         "run code. Retrain the policy, or, if you trust where the file came from, convert it: "
-        'python -c "from pilotclone.policy.checkpoint import convert_legacy_checkpoint; '
-        f"convert_legacy_checkpoint({str(path)!r}, 'NEW.pt')\""
+        f"`pilotclone convert-checkpoint {str(path)!r} NEW.pt` (from Python: "
+        "pilotclone.policy.checkpoint.convert_legacy_checkpoint)"
     )
 
 
