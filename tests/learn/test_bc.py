@@ -24,7 +24,8 @@ def test_training_lowers_validation_loss(small_demos: Path, tmp_path: Path) -> N
     assert [r["epoch"] for r in m] == [1, 2, 3, 4]
     assert set(m[0]["val_mse"]) == {"throttle", "elevator", "aileron", "rudder"}
     split = json.loads((tmp_path / "r" / "split.json").read_text())
-    assert not set(split["train"]) & set(split["validation"] + split["test"])
+    keys = {k: {tuple(r) for r in split[k]} for k in ("train", "validation", "test")}
+    assert not keys["train"] & (keys["validation"] | keys["test"])
     assert load_checkpoint(tmp_path / "r").config == CFG  # the run folder means its best
     last = load_checkpoint(tmp_path / "r" / "checkpoints" / "last.pt")  # last.pt flies too
     assert last.training["epoch"] == 4
@@ -73,4 +74,4 @@ def test_failed_runs_are_left_out_and_counted(failing_demos: Path, tmp_path: Pat
     res = train(failing_demos, tmp_path / "f", CFG, F16().control_limits, stop_after_epochs=1)
     assert res.excluded_failed == 1
     split = json.loads((tmp_path / "f" / "split.json").read_text())
-    assert split["excluded_failed"] == 1 and 3 not in split["train"] + split["validation"]
+    assert split["excluded_failed"] == 1 and [-1, 3] not in split["train"] + split["validation"]

@@ -2,7 +2,8 @@
 
 One module per command group — :mod:`~pilotclone.cli.sim` (``trim``, ``simulate``),
 :mod:`~pilotclone.cli.demos` (``demos``, ``plot demos``), :mod:`~pilotclone.cli.train`,
-:mod:`~pilotclone.cli.evaluate`, :mod:`~pilotclone.cli.bench` (``bench sim|demos|policy``),
+:mod:`~pilotclone.cli.evaluate`, :mod:`~pilotclone.cli.dagger` (``critical-error``, ``dagger``),
+:mod:`~pilotclone.cli.bench` (``bench sim|demos|policy``),
 :mod:`~pilotclone.cli.checkpoint` (``convert-checkpoint``) — with the option types they share
 in :mod:`~pilotclone.cli.options` and the one error handler in :mod:`~pilotclone.cli.errors`.
 This module builds :data:`app` and registers every command; heavy libraries (torch,
@@ -15,7 +16,7 @@ import sys
 
 import typer
 
-from pilotclone.cli import bench, checkpoint, demos, evaluate, sim, train
+from pilotclone.cli import bench, checkpoint, dagger, demos, evaluate, sim, train
 
 app = typer.Typer(
     help="pilotclone: learn an expert pilot from demonstrations and fly it in closed loop.",
@@ -36,6 +37,8 @@ app.command()(demos.demos)
 plot_app.command("demos")(demos.plot_demos)
 app.command()(train.train)
 app.command()(evaluate.evaluate)
+app.command("critical-error")(dagger.critical_error)
+app.command()(dagger.dagger)
 app.command("convert-checkpoint")(checkpoint.convert_checkpoint)
 bench_app.command("sim")(bench.bench_sim)
 bench_app.command("demos")(bench.bench_demos)

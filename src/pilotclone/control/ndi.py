@@ -177,6 +177,9 @@ class NDIRateController:
         # vertical, and the Split-S dives through it
         c = rotate_by_body_rates(euler_to_dcm(x[:, 3], x[:, 4], x[:, 5]), x[:, 6:9], dt)
         ahead[:, 3], ahead[:, 4], ahead[:, 5] = dcm_to_euler(c)
+        # far outside the envelope (a departed aircraft) the flow can overflow: no drift there
+        bad = ~np.isfinite(ahead).all(axis=1)
+        ahead[bad] = x[bad]
         xd_ahead, n_ahead = self.aircraft.derivatives_and_load_factor(ahead, u)
         terms = ProtectionTerms(
             alpha_dot=xd[:b, 1],
@@ -206,4 +209,6 @@ class NDIRateController:
             np.asarray(speed_ref) - x[:, 0]
         )
         cmd[:, 0] = np.clip(thr, self.limits.low[0], self.limits.high[0])
-        return cmd
+        # a singular inversion (no control power left, far outside the envelope) holds the
+        # surfaces where they are rather than commanding NaN
+        return np.where(np.isfinite(cmd), cmd, u)

@@ -19,9 +19,10 @@ where an uninterrupted one ends.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from pilotclone.data.windows import (
     Runs,
     load_runs,
     padded,
+    read_runs,
     split_runs,
     window_index,
 )
@@ -69,8 +71,10 @@ class WindowSet:
     def build(cls, runs: Runs, scaler: MinMaxScaler, window: int) -> WindowSet:
         f = padded(scaler.transform(runs.features), window)
         data = torch.from_numpy(f.reshape(-1, f.shape[-1]).astype(np.float32))
-        starts = torch.from_numpy(window_index(runs.n_runs, runs.features.shape[1], window))
-        targets = torch.from_numpy(runs.targets.reshape(-1, 4).astype(np.float32))
+        starts = torch.from_numpy(
+            window_index(runs.n_runs, runs.features.shape[1], window, runs.mask)
+        )
+        targets = torch.from_numpy(runs.targets[runs.mask].astype(np.float32))
         return cls(data, starts, targets, window)
 
     def __len__(self) -> int:
@@ -127,33 +131,54 @@ def train(
     config: PolicyConfig,
     limits: ControlLimits,
     *,
+    rounds: Sequence[str | Path] = (),
+    init: PolicyCheckpoint | None = None,
     resume: bool = False,
     stop_after_epochs: int | None = None,
     progress: Callable[[int, int, dict], None] | None = None,
 ) -> TrainResult:
-    """Train on the demonstrations in ``data_dir``; write the run folder ``out``.
+    """Train on the demonstrations in ``data_dir`` (plus aggregated DAgger ``rounds``: round
+    files whose ``train_mask`` samples are targets); write the run folder ``out``.
 
-    ``stop_after_epochs`` ends the call after that many epochs of this call (the run can be
-    resumed later); it is how tests interrupt a run.
+    ``init`` warm-starts from a checkpoint: its weights and its scaler (the network then sees
+    the features scaled as it learned them); its config must describe the same network.
+    The split is by trim point: a demonstration and every round flown from the same point
+    fall in the same split. ``stop_after_epochs`` ends the call after that many epochs of this
+    call (the run can be resumed later); it is how tests interrupt a run.
     """
     t_start = time.perf_counter()
     out = Path(out)
     feature_names(config.feature_set)
-    runs = load_runs(data_dir, config.feature_set, limits)
+    if init is not None:
+        _check_init(init, config)
+    demos = load_runs(data_dir, config.feature_set, limits)
     excluded = 0
     if not config.include_failed:
-        excluded = int((~runs.success).sum())
-        runs = runs.subset(np.flatnonzero(runs.success))
-    tr, va, te = split_runs(runs.n_runs, seed=config.split_seed)
+        excluded = int((~demos.success).sum())
+        demos = demos.subset(np.flatnonzero(demos.success))
+    parts = [demos] + [
+        read_runs(r, config.feature_set, limits, round_index=k) for k, r in enumerate(rounds)
+    ]
+    runs = Runs.concat(parts)
+    groups = np.stack([runs.speeds_fps, runs.altitudes_ft], axis=1)
+    tr, va, te = split_runs(runs.n_runs, seed=config.split_seed, groups=groups)
     train_runs, val_runs, test_runs = runs.subset(tr), runs.subset(va), runs.subset(te)
-    scaler = MinMaxScaler.fit(train_runs.features, fixed=scaler_ranges(config.feature_set))
+    if init is not None:
+        scaler = init.scaler
+    else:
+        scaler = MinMaxScaler.fit(
+            train_runs.features[train_runs.mask], fixed=scaler_ranges(config.feature_set)
+        )
     w = config.window
     ws_tr = WindowSet.build(train_runs, scaler, w)
     ws_va = WindowSet.build(val_runs, scaler, w)
     ws_te = WindowSet.build(test_runs, scaler, w)
+    data_hash = _data_hash([Path(data_dir) / "demos" / "demos.parquet", *map(Path, rounds)])
 
     torch.manual_seed(config.seed)
     model = CompositeLSTMAutoencoder(runs.features.shape[-1], config)
+    if init is not None:
+        model.load_state_dict(init.state_dict)
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     gen = torch.Generator().manual_seed(config.seed)
     metrics_path = out / "metrics.jsonl"
@@ -170,6 +195,20 @@ def train(
                 f"{out}: --resume with a different config; the run was trained with "
                 f"{blob['config']}"
             )
+        started = json.loads((out / "config.json").read_text())
+        if started.get("data_hash") != data_hash:
+            raise TrainingError(
+                f"{out}: --resume with other data than the run started with (content hash "
+                f"{started.get('data_hash')}, now {data_hash}); train into a new --out"
+            )
+        split_now = {
+            "train": _keys(train_runs),
+            "validation": _keys(val_runs),
+            "test": _keys(test_runs),
+        }
+        split_then = json.loads((out / "split.json").read_text())
+        if any(split_then.get(k) != v for k, v in split_now.items()):
+            raise TrainingError(f"{out}: --resume with another split than the run started with")
         model.load_state_dict(blob["state_dict"])
         opt.load_state_dict(blob["optimizer"])
         gen.set_state(blob["generator"])
@@ -194,9 +233,9 @@ def train(
         ckpt_dir.mkdir(parents=True, exist_ok=True)
         write_text_atomic(metrics_path, "")
         split = {
-            "train": train_runs.run_ids.tolist(),
-            "validation": val_runs.run_ids.tolist(),
-            "test": test_runs.run_ids.tolist(),
+            "train": _keys(train_runs),
+            "validation": _keys(val_runs),
+            "test": _keys(test_runs),
             "excluded_failed": excluded,
         }
         write_text_atomic(out / "split.json", json.dumps(split, indent=1))
@@ -206,6 +245,9 @@ def train(
                 {
                     "config": config.to_dict(),
                     "data": str(data_dir),
+                    "rounds": [str(r) for r in rounds],
+                    "data_hash": data_hash,
+                    "init": None if init is None else init.training,
                     "features": list(feature_names(config.feature_set)),
                 },
                 indent=1,
@@ -215,6 +257,8 @@ def train(
 
     training_meta = {
         "data": str(data_dir),
+        "rounds": [str(r) for r in rounds],
+        "n_train_windows": len(ws_tr),
         "excluded_failed": excluded,
         "n_train_runs": train_runs.n_runs,
         "n_val_runs": val_runs.n_runs,
@@ -305,6 +349,33 @@ def train(
         excluded,
         time.perf_counter() - t_start,
     )
+
+
+def _keys(runs: Runs) -> list[list[int]]:
+    """``[round, run_id]`` of each run (round -1: the demonstrations)."""
+    return [list(k) for k in runs.keys]
+
+
+def _data_hash(paths: list[Path]) -> str:
+    """Content hash (sha256) of the data files a training reads, in order."""
+    h = hashlib.sha256()
+    for p in paths:
+        with p.open("rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def _check_init(init: PolicyCheckpoint, config: PolicyConfig) -> None:
+    """A warm start needs the same network and features."""
+    a, b = init.config.to_dict(), config.to_dict()
+    keys = ("feature_set", "window", "hidden", "encoder_layers", "pred_hidden", "pred_layers")
+    diff = {k: (a.get(k), b.get(k)) for k in keys if a.get(k) != b.get(k)}
+    if diff:
+        raise TrainingError(
+            "cannot warm-start: the checkpoint's network differs from the config "
+            + ", ".join(f"{k} {x!r} vs {y!r}" for k, (x, y) in diff.items())
+        )
 
 
 def read_metrics(out: str | Path) -> list[dict[str, Any]]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from pilotclone.aircraft.base import N_CONTROLS, N_STATES, Aircraft, TrimPoint
@@ -51,6 +53,7 @@ def rollout(
     sample_dt_s: float = SAMPLE_DT_S,
     substeps: int = SUBSTEPS,
     maneuver: str = "",
+    perturb: Callable[[int, np.ndarray], np.ndarray | None] | None = None,
 ) -> Trajectory:
     """Fly ``pilot`` from every trim point together for ``n_samples`` samples.
 
@@ -58,6 +61,10 @@ def rollout(
     ``sample_dt_s / substeps``), so what is recorded is exactly what a learned pilot acting at
     the sample rate would see and do. A run that diverges keeps its last finite samples and the
     rest NaN; the others fly on.
+
+    ``perturb(i, x)``, if given, is called at every sample ``i`` before the pilot acts with the
+    states (B, 13); a returned array replaces the states (the actuators keep their positions):
+    how the critical-error search injects body-rate errors and disturbances offset the start.
     """
     if n_samples < 1 or substeps < 1 or sample_dt_s <= 0:
         raise ValueError("n_samples and substeps must be >= 1 and sample_dt_s > 0")
@@ -80,6 +87,12 @@ def rollout(
     u = np.array(aircraft.controls)
     alive = np.ones(b, dtype=bool)
     for i in range(n_samples):
+        if perturb is not None:
+            new = perturb(i, x.copy())
+            if new is not None:
+                x = np.where(alive[:, None], np.asarray(new, dtype=np.float64), x)
+                aircraft.reset(x, u)
+                x = np.array(aircraft.state)
         cmd = pilot.act(i * sample_dt_s, x, u)
         states[alive, i], applied[alive, i] = x[alive], u[alive]
         nz[alive, i] = aircraft.load_factor[alive]

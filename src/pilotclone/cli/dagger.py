@@ -1,0 +1,128 @@
+"""``pilotclone critical-error`` and ``pilotclone dagger``: Limit-DAgger and its baselines."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pilotclone.cli.errors import user_errors
+from pilotclone.cli.options import Aircraft, AsJson, Seed, Xcg
+
+
+@user_errors()
+def critical_error(
+    out: Annotated[Path, typer.Option(help="Folder to write critical_error.json to.")],
+    aircraft: Aircraft = "f16",
+    maneuver: Annotated[str, typer.Option(help="Maneuver: split-s.")] = "split-s",
+    grid: Annotated[str, typer.Option(help="Named grid of trim points.")] = "thesis56",
+    xcg: Xcg = 0.35,
+    iterations: Annotated[int, typer.Option(help="Bisection steps (resolution).")] = 5,
+    max_error: Annotated[float, typer.Option(help="Largest error tried, deg/s.")] = 240.0,
+    as_json: AsJson = False,
+) -> None:
+    """Find the largest body-rate error the expert recovers from, per phase and overall."""
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.errors import UnknownNameError
+    from pilotclone.evaluate.closed_loop import trim_points
+    from pilotclone.learn.critical import search_critical_error
+    from pilotclone.sim.grids import grid_axes, grid_points
+
+    if maneuver != "split-s":
+        raise UnknownNameError("maneuver", maneuver, ("split-s",))
+    if iterations < 1:
+        raise ValueError(f"--iterations must be >= 1, got {iterations}")
+    ac = get_aircraft(aircraft, xcg=xcg)
+    s, a = grid_points(*grid_axes(grid))
+    trims, _ = trim_points(ac, s.tolist(), a.tolist())
+    ce = search_critical_error(
+        ac, trims, iterations=iterations, max_error_dps=max_error, grid_name=grid
+    )
+    path = ce.write(out)
+    if as_json:
+        typer.echo(json.dumps({k: v for k, v in ce.to_dict().items() if k != "cases"}, indent=1))
+        return
+    typer.echo(f"{'phase':<10} {'min':>7} {'p10':>7} {'median':>7}  deg/s")
+    for ph, v in ce.per_phase.items():
+        typer.echo(f"{ph:<10} {v['min_dps']:7.1f} {v['p10_dps']:7.1f} {v['median_dps']:7.1f}")
+    typer.echo(f"critical limit {ce.limit_dps:.1f} deg/s -> {path}")
+
+
+@user_errors()
+def dagger(
+    policy: Annotated[Path, typer.Option(help="Starting policy (checkpoint or training run).")],
+    demos: Annotated[Path, typer.Option(help="Run folder with demos/ (`pilotclone demos`).")],
+    out: Annotated[Path, typer.Option(help="Folder of the loop (rounds, iterations).")],
+    method: Annotated[str, typer.Option(help="limit (Limit-DAgger), dagger or dart.")] = "limit",
+    iterations: Annotated[int, typer.Option(help="DAgger iterations.")] = 3,
+    critical: Annotated[
+        Path | None, typer.Option(help="critical_error.json (or its folder) for the gate.")
+    ] = None,
+    limit: Annotated[
+        float | None, typer.Option(help="Gate limit, deg/s (instead of --critical).")
+    ] = None,
+    margin: Annotated[float, typer.Option(help="Gate threshold = limit x margin.")] = 1.0,
+    hand_back: Annotated[
+        float | None, typer.Option(help="Hand back below this fraction of the threshold.")
+    ] = None,
+    reference: Annotated[str, typer.Option(help="Gate reference: guided or same-time.")] = (
+        "guided"
+    ),
+    lead_in: Annotated[float, typer.Option(help="Seconds before a hand-over kept.")] = 1.0,
+    beta0: Annotated[float, typer.Option(help="DAgger: expert share, iteration 1.")] = 0.5,
+    noise: Annotated[float, typer.Option(help="DART: noise, fraction of limits.")] = 0.05,
+    epochs: Annotated[int, typer.Option(help="Epoch limit of each retraining.")] = 15,
+    from_scratch: Annotated[
+        bool, typer.Option(help="Retrain from scratch instead of a warm start.")
+    ] = False,
+    aircraft: Aircraft = "f16",
+    xcg: Xcg = 0.35,
+    seed: Seed = 0,
+    resume: Annotated[bool, typer.Option(help="Continue the loop in OUT.")] = False,
+) -> None:
+    """Limit-DAgger (and classic DAgger / DART): fly, aggregate, retrain, evaluate."""
+    from pilotclone.learn.critical import read_critical_error
+    from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
+    from pilotclone.policy.checkpoint import load_checkpoint
+
+    if method == "limit" and critical is None and limit is None:
+        raise DaggerError(
+            "Limit-DAgger needs the critical limit: --critical FILE (from `pilotclone "
+            "critical-error`) or --limit DEG_PER_S"
+        )
+    if critical is not None:
+        limit = read_critical_error(critical, aircraft=aircraft, maneuver="split-s").limit_dps
+    start = load_checkpoint(policy)
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.data.features import feature_names
+
+    load_manifest(demos)
+    feature_names(start.config.feature_set)
+    cfg = DaggerConfig(
+        method=method,
+        iterations=iterations,
+        limit_dps=limit,
+        margin=margin,
+        hand_back=hand_back,
+        reference=reference,
+        lead_in_s=lead_in,
+        beta0=beta0,
+        dart_noise=noise,
+        max_epochs=epochs,
+        warm_start=not from_scratch,
+        seed=seed,
+    )
+    res = run_dagger(
+        policy, demos, out, cfg, aircraft=aircraft, xcg=xcg, resume=resume, progress=typer.echo
+    )
+    typer.echo(f"{'iter':>4} {'train grid':>10} {'held-out':>9} {'labels':>7} {'hand-overs':>10}")
+    for r in res.rows:
+        tg = f"{r['thesis56_success']}/{r['thesis56_runs']}"
+        ho = f"{r['heldout72_success']}/{r['heldout72_runs']}"
+        typer.echo(
+            f"{r['iteration']:>4} {tg:>10} {ho:>9} {r.get('labels_aggregated') or 0:>7} "
+            f"{r.get('hand_overs') or 0:>10}"
+        )
+    typer.echo(f"final policy: {res.final_policy}")

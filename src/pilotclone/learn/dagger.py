@@ -1,0 +1,506 @@
+"""Interactive imitation: Limit-DAgger (the thesis' Sec. 3.2), classic DAgger and DART.
+
+Each iteration flies the current learned pilot over the training grid, aggregates what the
+method selects as new training data (labelled by the guided expert at the visited states),
+retrains (warm start from the previous policy by default) on the demonstrations plus every
+round so far, and evaluates the pure learned pilot on the training and held-out grids.
+
+Methods (the aggregation strategy is a small object, :data:`STRATEGIES`):
+
+* ``limit`` — Limit-DAgger: the gate (:class:`~pilotclone.sim.gate.GatedPilot`) lets the
+  learned pilot fly until its rate-tracking error passes the critical limit (from the
+  critical-error search, times a margin); the expert takes over. Aggregated: the critical
+  data — the expert-flown corrective segments plus a lead-in of ``lead_in_s`` before each
+  hand-over (the states that led to it).
+* ``dagger`` — classic DAgger (Ross et al. 2011): a mixture pilot, the expert's command with
+  probability ``beta_i`` at each step (``beta_i = beta0 * decay^(i-1)``, or linear to 0);
+  every visited state labelled and aggregated.
+* ``dart`` — noise-injected demonstrations (Laskey et al. 2017): the expert flies with
+  Gaussian noise added to its surface commands (``dart_noise`` of each surface's limit); the
+  labels are its clean commands; every sample aggregated. Needs no learned pilot in the loop.
+
+On disk (``OUT``)::
+
+    OUT/dagger.json                 the request (method, config, policy, demos), written first
+    OUT/rounds/round-000.parquet    the round's samples, ``train_mask`` = aggregated
+    OUT/rounds/round-000.json       its manifest (written after the data: a round is complete
+                                    when both exist and the manifest's hash matches the data)
+    OUT/iter-1/train/               the retrained policy (a training run folder)
+    OUT/iter-1/evaluation.json      the pure learned pilot on the training and held-out grids
+    OUT/summary.json                one row per iteration (and the starting policy)
+    OUT/checkpoints/best.pt         the final policy (copy of the last iteration's)
+
+An interrupted loop resumes at the last complete step (``resume=True``): complete rounds are
+not flown again, an unfinished training continues from its ``last.pt``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from pilotclone.aircraft import get_aircraft
+from pilotclone.aircraft.base import Aircraft, TrimPoint
+from pilotclone.atomic import write_text_atomic
+from pilotclone.control import NDIRateController
+from pilotclone.data.demos import load_manifest
+from pilotclone.data.files import json_default, trajectory_table, write_table_atomic
+from pilotclone.errors import PilotcloneError, UnknownNameError
+from pilotclone.evaluate.closed_loop import evaluate_pilot, fly_expert, trim_points
+from pilotclone.learn.bc import TrainingError, train
+from pilotclone.maneuvers import SplitS, assess_split_s
+from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
+from pilotclone.policy.runtime import PolicyPilot
+from pilotclone.sim.expert import ExpertPilot
+from pilotclone.sim.gate import REFERENCES, GatedPilot
+from pilotclone.sim.grids import grid_axes, grid_points
+from pilotclone.sim.rollout import rollout
+from pilotclone.sim.trajectory import Trajectory
+
+METHODS = ("limit", "dagger", "dart")
+
+
+class DaggerError(PilotcloneError, ValueError):
+    """A DAgger loop that cannot start or resume: names what is wrong and what is valid."""
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """What the loop does; validated on construction."""
+
+    method: str = "limit"
+    iterations: int = 3
+    #: the gate's critical limit (deg/s) when no critical-error file is given
+    limit_dps: float | None = None
+    margin: float = 1.0
+    hand_back: float | None = None
+    reference: str = "guided"
+    lead_in_s: float = 1.0
+    beta0: float = 0.5
+    beta_schedule: str = "exponential"
+    beta_decay: float = 0.5
+    dart_noise: float = 0.05
+    warm_start: bool = True
+    #: training budget of each retraining (a warm start needs fewer epochs than BC)
+    max_epochs: int = 15
+    patience: int = 4
+    train_grid: str = "thesis56"
+    eval_grids: tuple[str, ...] = ("thesis56", "heldout72")
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise UnknownNameError("method", self.method, METHODS)
+        if not (isinstance(self.iterations, int) and self.iterations >= 1):
+            raise DaggerError(f"iterations must be an integer >= 1, got {self.iterations!r}")
+        if self.reference not in REFERENCES:
+            raise UnknownNameError("gate reference", self.reference, REFERENCES)
+        if self.beta_schedule not in ("exponential", "linear"):
+            raise UnknownNameError("beta schedule", self.beta_schedule, ("exponential", "linear"))
+        if self.limit_dps is not None and not self.limit_dps > 0:
+            raise DaggerError(f"limit_dps must be positive, got {self.limit_dps}")
+        if not (self.margin > 0 and self.lead_in_s >= 0 and self.dart_noise >= 0):
+            raise DaggerError("margin must be > 0, lead_in_s and dart_noise >= 0")
+        if not 0.0 <= self.beta0 <= 1.0:
+            raise DaggerError(f"beta0 must be in [0, 1], got {self.beta0}")
+
+    def beta(self, iteration: int) -> float:
+        """The expert's share of classic DAgger's mixture at ``iteration`` (1-based)."""
+        if self.beta_schedule == "linear":
+            return max(0.0, self.beta0 * (1.0 - (iteration - 1) / self.iterations))
+        return self.beta0 * self.beta_decay ** (iteration - 1)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["eval_grids"] = list(self.eval_grids)
+        return d
+
+
+# --- pilots that only the loop needs ---------------------------------------------------------
+class MixturePilot:
+    """Classic DAgger's pilot: at every step the expert's command with probability ``beta``,
+    else the learned pilot's (seeded); the expert labels every step."""
+
+    name = "mixture"
+
+    def __init__(self, learner: PolicyPilot, expert: ExpertPilot, beta: float, seed: int):
+        self.learner, self.expert, self.beta = learner, expert, float(beta)
+        self.rng = np.random.default_rng(seed)
+        self.pilot_names = (learner.name, expert.name)
+        self.flying = np.zeros(0, dtype=np.int8)
+        self._label = np.zeros((0, 4))
+
+    def reset(self, trims: list[TrimPoint]) -> None:
+        self.learner.reset(trims)
+        self.expert.reset(trims)
+        self.flying = np.zeros(len(trims), dtype=np.int8)
+
+    def act(self, t: float, x, u):
+        ce = self.expert.act(t, x, u)
+        cl = self.learner.act(t, x, u)
+        self._label = ce
+        self.flying = (self.rng.random(x.shape[0]) < self.beta).astype(np.int8)
+        return np.where(self.flying[:, None] == 1, ce, cl)
+
+    expert_label = property(lambda self: self._label)
+    reference_rates = property(lambda self: self.expert.reference_rates)
+    maneuver_rates = property(lambda self: self.expert.maneuver_rates)
+    phase = property(lambda self: self.expert.phase)
+    finished = property(lambda self: self.expert.finished)
+
+
+class NoisyExpert:
+    """DART's pilot: the expert with Gaussian noise on its surface commands (a fraction of
+    each surface's limit, seeded); the label is the clean command."""
+
+    name = "expert+noise"
+
+    def __init__(self, expert: ExpertPilot, noise: float, seed: int):
+        self.expert, self.noise = expert, float(noise)
+        self.rng = np.random.default_rng(seed)
+        lim = expert.controller.limits
+        self._scale = np.r_[0.0, np.maximum(np.abs(lim.low[1:]), np.abs(lim.high[1:]))]
+        self._limits = lim
+        self.pilot_names = ("expert+noise",)
+        self._label = np.zeros((0, 4))
+
+    def reset(self, trims: list[TrimPoint]) -> None:
+        self.expert.reset(trims)
+
+    def act(self, t: float, x, u):
+        ce = self.expert.act(t, x, u)
+        self._label = ce
+        noisy = ce + self.rng.normal(size=ce.shape) * self.noise * self._scale
+        return self._limits.clip(noisy)
+
+    expert_label = property(lambda self: self._label)
+    reference_rates = property(lambda self: self.expert.reference_rates)
+    maneuver_rates = property(lambda self: self.expert.maneuver_rates)
+    phase = property(lambda self: self.expert.phase)
+    finished = property(lambda self: self.expert.finished)
+
+
+# --- aggregation strategies -----------------------------------------------------------------
+@dataclass(frozen=True)
+class CriticalData:
+    """Limit-DAgger: the expert-flown samples plus ``lead_in_s`` before each hand-over."""
+
+    lead_in_s: float = 1.0
+
+    def select(self, traj: Trajectory) -> np.ndarray:
+        expert = traj.pilot == 1
+        dt = float(traj.time_s[1] - traj.time_s[0])
+        n_lead = int(round(self.lead_in_s / dt))
+        start = expert & ~np.concatenate([np.zeros((traj.batch_size, 1), bool), expert[:, :-1]], 1)
+        lead = np.zeros_like(expert)
+        for b, i in zip(*np.nonzero(start)):
+            lead[b, max(0, i - n_lead) : i] = True
+        return expert | lead
+
+
+@dataclass(frozen=True)
+class AllVisited:
+    """Classic DAgger and DART: every visited (finite) sample."""
+
+    def select(self, traj: Trajectory) -> np.ndarray:
+        return np.isfinite(traj.states).all(axis=2)
+
+
+STRATEGIES = {"limit": CriticalData, "dagger": AllVisited, "dart": AllVisited}
+
+
+# --- the loop ---------------------------------------------------------------------------------
+@dataclass
+class DaggerResult:
+    out: Path
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def final_policy(self) -> Path:
+        return self.out / "checkpoints" / "best.pt"
+
+
+def _grid_trims(ac: Aircraft, grid: str) -> tuple[list[TrimPoint], list[dict[str, Any]]]:
+    s, a = grid_points(*grid_axes(grid))
+    return trim_points(ac, s.tolist(), a.tolist())
+
+
+def _file_hash(p: Path) -> str:
+    h = hashlib.sha256()
+    with p.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def round_complete(rounds_dir: Path, k: int) -> bool:
+    """A round is complete when its data and manifest exist and the manifest's hash matches."""
+    data, man = rounds_dir / f"round-{k:03d}.parquet", rounds_dir / f"round-{k:03d}.json"
+    if not (data.is_file() and man.is_file()):
+        return False
+    try:
+        return json.loads(man.read_text()).get("sha256") == _file_hash(data)
+    except (OSError, ValueError):
+        return False
+
+
+def fly_round(
+    method: str,
+    cfg: DaggerConfig,
+    policy: PolicyCheckpoint,
+    ac: Aircraft,
+    trims: list[TrimPoint],
+    iteration: int,
+    expert_flight: Trajectory,
+) -> tuple[Trajectory, dict[str, Any]]:
+    """Fly one round of ``method``; the trajectory and what the gate/mixture did."""
+    expert = ExpertPilot(NDIRateController(ac), SplitS())
+    seed = cfg.seed * 1000 + iteration
+    info: dict[str, Any] = {}
+    if method == "limit":
+        if cfg.limit_dps is None:
+            raise DaggerError("Limit-DAgger needs a critical limit: give limit_dps or a file")
+        pilot = GatedPilot(
+            PolicyPilot.for_aircraft(policy, ac),
+            expert,
+            cfg.limit_dps,
+            margin=cfg.margin,
+            hand_back=cfg.hand_back,
+            reference=cfg.reference,
+            expert_flight=expert_flight,
+        )
+        traj = rollout(ac, pilot, trims, maneuver="split-s")
+        info["hand_overs"] = int(pilot.hand_overs.sum())
+        info["threshold_dps"] = pilot.threshold_dps
+    elif method == "dagger":
+        beta = cfg.beta(iteration)
+        pilot = MixturePilot(PolicyPilot.for_aircraft(policy, ac), expert, beta, seed)
+        traj = rollout(ac, pilot, trims, maneuver="split-s")
+        info["beta"] = beta
+        info["hand_overs"] = int(np.count_nonzero(np.diff(traj.pilot, axis=1) == 1))
+    else:
+        pilot = NoisyExpert(expert, cfg.dart_noise, seed)
+        traj = rollout(ac, pilot, trims, maneuver="split-s")
+        info["noise"] = cfg.dart_noise
+        info["hand_overs"] = 0
+    return traj, info
+
+
+def write_round(
+    rounds_dir: Path, k: int, traj: Trajectory, mask: np.ndarray, info: dict[str, Any]
+) -> dict[str, Any]:
+    """Write the round's data (``train_mask`` = aggregated) then its manifest, atomically."""
+    finite = np.isfinite(traj.states).all(axis=2) & np.isfinite(traj.expert_label).all(axis=2)
+    mask = mask & np.cumprod(finite, axis=1).astype(bool)  # no NaN reaches a dataset
+    table = trajectory_table(traj)
+    n = traj.n_samples
+    verdicts = [
+        assess_split_s(traj.time_s, traj.states[i], traj.load_factor[i])
+        for i in range(traj.batch_size)
+    ]
+    table = table.append_column("train_mask", pa.array(mask.reshape(-1)))
+    table = table.append_column("round", pa.array(np.full(table.num_rows, k, dtype=np.int32)))
+    table = table.append_column("success", pa.array(np.repeat([v.success for v in verdicts], n)))
+    data = write_table_atomic(
+        table, rounds_dir / f"round-{k:03d}.parquet", {"round": k, "meta": traj.meta}
+    )
+    names = traj.pilot_names
+    if "expert" in names:
+        flown_by_expert = traj.pilot == names.index("expert")
+    else:
+        flown_by_expert = np.zeros_like(mask)
+    manifest = {
+        "round": k,
+        "n_runs": traj.batch_size,
+        "pilot_names": list(traj.pilot_names),
+        "labels_aggregated": int(mask.sum()),
+        "samples_flown": int(finite.sum()),
+        "expert_flown_fraction": float(flown_by_expert[finite].mean()) if finite.any() else 0.0,
+        "gated_success": int(sum(v.success for v in verdicts)),
+        **info,
+        "sha256": _file_hash(data),
+    }
+    write_text_atomic(
+        rounds_dir / f"round-{k:03d}.json", json.dumps(manifest, indent=1, default=json_default)
+    )
+    return manifest
+
+
+def run_dagger(
+    policy: str | Path,
+    demos: str | Path,
+    out: str | Path,
+    cfg: DaggerConfig,
+    *,
+    aircraft: str = "f16",
+    xcg: float = 0.35,
+    resume: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> DaggerResult:
+    """The loop; see the module docstring."""
+    out = Path(out)
+    say = progress or (lambda _m: None)
+    load_manifest(demos)  # a complete demonstration set, or a clear error
+    start = load_checkpoint(policy)
+    request = {
+        "config": cfg.to_dict(),
+        "policy": str(policy),
+        "demos": str(demos),
+        "aircraft": aircraft,
+        "xcg": xcg,
+        "features": list(start.features),
+    }
+    req_path = out / "dagger.json"
+    if req_path.is_file():
+        if not resume:
+            raise DaggerError(
+                f"{out}: already holds a DAgger loop; use --resume to continue it or choose "
+                "another --out"
+            )
+        old = json.loads(req_path.read_text())
+        keep = {k: v for k, v in old.items() if k != "config"}
+        now = {k: v for k, v in request.items() if k != "config"}
+        oc, nc = dict(old["config"]), cfg.to_dict()
+        oc.pop("iterations"), nc.pop("iterations")
+        if keep != now or oc != nc:
+            raise DaggerError(f"{out}: --resume with another request than the loop started with")
+    elif out.exists() and any(out.iterdir()):
+        raise DaggerError(f"{out}: exists and is not a DAgger loop folder; choose another --out")
+    else:
+        write_text_atomic(req_path, json.dumps(request, indent=1, default=json_default))
+
+    ac = get_aircraft(aircraft, xcg=xcg)
+    limits = ac.control_limits
+    trims, _ = _grid_trims(ac, cfg.train_grid)
+    expert_flight = fly_expert(ac, trims)
+    eval_sets = {}
+    for g in cfg.eval_grids:
+        tg, sk = _grid_trims(ac, g)
+        eval_sets[g] = (tg, sk, fly_expert(ac, tg))
+    rounds_dir = out / "rounds"
+    result = DaggerResult(out)
+    result.rows.append(_evaluate_row(0, start, ac, eval_sets, out / "iter-0", None))
+    current = start
+    current_path = Path(policy)
+    for it in range(1, cfg.iterations + 1):
+        k = it - 1
+        t0 = time.perf_counter()
+        if round_complete(rounds_dir, k):
+            man = json.loads((rounds_dir / f"round-{k:03d}.json").read_text())
+            t_sim = man.get("seconds", 0.0)
+            say(f"iteration {it}: round {k} complete, not flown again")
+        else:
+            say(f"iteration {it}: flying round {k} ({cfg.method})")
+            traj, info = fly_round(cfg.method, cfg, current, ac, trims, it, expert_flight)
+            mask = STRATEGIES[cfg.method](**_strategy_args(cfg)).select(traj)
+            t_sim = time.perf_counter() - t0
+            man = write_round(rounds_dir, k, traj, mask, {**info, "seconds": t_sim})
+        t1 = time.perf_counter()
+        train_dir = out / f"iter-{it}" / "train"
+        pc = replace(
+            current.config,
+            max_epochs=cfg.max_epochs if cfg.warm_start else current.config.max_epochs,
+            patience=cfg.patience if cfg.warm_start else current.config.patience,
+        )
+        rounds = [rounds_dir / f"round-{j:03d}.parquet" for j in range(it)]
+        done = train_dir / "test_metrics.json"
+        if not done.is_file():
+            say(f"iteration {it}: retraining on demonstrations + {it} round(s)")
+            has_last = (train_dir / "checkpoints" / "last.pt").is_file()
+            train(
+                demos,
+                train_dir,
+                pc,
+                limits,
+                rounds=rounds,
+                init=current if cfg.warm_start else None,
+                resume=has_last,
+            )
+        t_train = time.perf_counter() - t1
+        current_path = train_dir / "checkpoints" / "best.pt"
+        current = load_checkpoint(current_path)
+        say(f"iteration {it}: evaluating the pure learned pilot")
+        row = _evaluate_row(it, current, ac, eval_sets, out / f"iter-{it}", man)
+        row["seconds_simulation"] = t_sim
+        row["seconds_training"] = t_train
+        result.rows.append(row)
+        write_text_atomic(
+            out / "summary.json", json.dumps(result.rows, indent=1, default=json_default)
+        )
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(current_path, out / "checkpoints" / ".best.pt.tmp")
+    (out / "checkpoints" / ".best.pt.tmp").replace(out / "checkpoints" / "best.pt")
+    return result
+
+
+def _strategy_args(cfg: DaggerConfig) -> dict[str, Any]:
+    return {"lead_in_s": cfg.lead_in_s} if cfg.method == "limit" else {}
+
+
+def _evaluate_row(
+    it: int,
+    ckpt: PolicyCheckpoint,
+    ac: Aircraft,
+    eval_sets: dict[str, tuple],
+    folder: Path,
+    manifest: dict[str, Any] | None,
+) -> dict[str, Any]:
+    """Fly the pure learned pilot on every evaluation grid; one summary row (cached)."""
+    path = folder / "evaluation.json"
+    if path.is_file():
+        rep = json.loads(path.read_text())
+    else:
+        rep = {}
+        for g, (trims, skipped, expert) in eval_sets.items():
+            ev, _, _ = evaluate_pilot(
+                PolicyPilot.for_aircraft(ckpt, ac), ac, trims, expert=expert, skipped=skipped
+            )
+            rep[g] = ev.to_dict()
+        write_text_atomic(path, json.dumps(rep, indent=1, default=json_default))
+    row: dict[str, Any] = {"iteration": it}
+    for g, r in rep.items():
+        row[f"{g}_success"] = r["n_success"]
+        row[f"{g}_runs"] = r["n_runs"]
+        row[f"{g}_median_departure_s"] = r["median_departure_time_s"]
+        row[f"{g}_departure_phases"] = r.get("departure_phases")
+        row[f"{g}_median_position_rmse_ft"] = r["median_position_rmse_ft"]
+    if manifest is not None:
+        for k in ("labels_aggregated", "hand_overs", "expert_flown_fraction", "gated_success"):
+            row[k] = manifest.get(k)
+    return row
+
+
+def total_labels(rows: list[dict[str, Any]]) -> list[int]:
+    """Cumulative expert labels aggregated after each iteration."""
+    out, tot = [], 0
+    for r in rows:
+        tot += int(r.get("labels_aggregated") or 0)
+        out.append(tot)
+    return out
+
+
+__all__ = [
+    "METHODS",
+    "AllVisited",
+    "CriticalData",
+    "DaggerConfig",
+    "DaggerError",
+    "DaggerResult",
+    "MixturePilot",
+    "NoisyExpert",
+    "TrainingError",
+    "fly_round",
+    "round_complete",
+    "run_dagger",
+    "total_labels",
+    "write_round",
+]

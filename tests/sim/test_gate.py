@@ -1,0 +1,112 @@
+"""The Limit-DAgger gate: switching at the threshold, hysteresis, labels, caught departures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pilotclone.aircraft import F16
+from pilotclone.control import NDIRateController
+from pilotclone.maneuvers import SplitS
+from pilotclone.sim.expert import ExpertPilot
+from pilotclone.sim.gate import EXPERT, LEARNER, GatedPilot, GateError
+from pilotclone.sim.rollout import rollout
+
+
+class StuckPilot:
+    """A pilot that holds the trim controls plus a fixed surface offset (a stuck stick):
+    it drifts away from the maneuver at a steady rate, so the gate must step in."""
+
+    name = "stuck"
+
+    def __init__(self, offset_deg: tuple[float, float, float]) -> None:
+        self.offset = np.r_[0.0, offset_deg]
+
+    def reset(self, trims) -> None:
+        self.u0 = np.stack([tp.controls for tp in trims])
+        self._b = len(trims)
+
+    def act(self, t, x, u):
+        return self.u0 + self.offset
+
+    reference_rates = property(lambda self: np.full((self._b, 3), np.nan))
+    maneuver_rates = property(lambda self: np.full((self._b, 3), np.nan))
+    phase = property(lambda self: np.full(self._b, -1, dtype=np.int8))
+    finished = property(lambda self: np.zeros(self._b, dtype=bool))
+
+
+class Recorder(GatedPilot):
+    def reset(self, trims) -> None:
+        super().reset(trims)
+        self.errors, self.who = [], []
+
+    def act(self, t, x, u):
+        cmd = super().act(t, x, u)
+        self.errors.append(self.error_dps.copy())
+        self.who.append(self.flying.copy())
+        return cmd
+
+
+def _fly(learner, threshold=20.0, **kw):
+    ac = F16()
+    trims = ac.trim_batch([650.0, 800.0], [12000.0, 18000.0])
+    gate = Recorder(learner, ExpertPilot(NDIRateController(ac), SplitS()), threshold, **kw)
+    traj = rollout(ac, gate, trims, n_samples=400)
+    return traj, gate, ac, trims
+
+
+def test_gate_switches_exactly_at_the_threshold() -> None:
+    traj, gate, _, _ = _fly(StuckPilot((0.0, 3.0, 0.0)))
+    err, who = np.array(gate.errors), np.array(gate.who)
+    for b in range(2):
+        first = int(np.argmax(err[:, b] > gate.threshold_dps))
+        assert err[first, b] > gate.threshold_dps >= err[:first, b].max()
+        assert (who[:first, b] == LEARNER).all() and (who[first:, b] == EXPERT).all()
+        # the recorded who-flew is the gate's, and the step that crossed is flown by the expert
+        np.testing.assert_array_equal(traj.pilot[b], who[:, b])
+    assert traj.pilot_names == ("stuck", "expert")
+    assert (gate.hand_overs == 1).all()  # never handed back by default
+
+
+def test_hysteresis_hands_back_only_under_the_stricter_threshold() -> None:
+    traj, gate, _, _ = _fly(StuckPilot((0.0, 3.0, 0.0)), hand_back=0.3)
+    err, who = np.array(gate.errors), np.array(gate.who)
+    back = (who[:-1] == EXPERT) & (who[1:] == LEARNER)
+    assert back.any()  # the expert corrected and gave the aircraft back
+    t, b = np.nonzero(back)
+    assert (err[t + 1, b] < 0.3 * gate.threshold_dps).all()
+    assert (gate.hand_overs >= 2).any()  # the stuck stick pulled it off again
+    # while the expert flies, an error between the two thresholds does not switch
+    between = (err[1:] >= 0.3 * gate.threshold_dps) & (who[:-1] == EXPERT)
+    assert (who[1:][between] == EXPERT).all()
+
+
+def test_labels_are_the_experts_command_at_the_visited_state() -> None:
+    traj, gate, ac, trims = _fly(StuckPilot((0.0, 2.0, 1.0)))
+    replay = ExpertPilot(NDIRateController(ac), SplitS())
+    replay.reset(trims)
+    for i in range(traj.n_samples):
+        cmd = replay.act(float(traj.time_s[i]), traj.states[:, i], traj.controls[:, i])
+        np.testing.assert_allclose(traj.expert_label[:, i], cmd, rtol=0, atol=1e-12)
+
+
+def test_a_departing_learned_pilot_is_caught() -> None:
+    """Full nose-down elevator and full aileron: alone it tumbles the aircraft; gated, the
+    expert takes over within a few samples and every recorded state stays finite."""
+    traj, gate, _, _ = _fly(StuckPilot((-25.0, 21.5, 0.0)))
+    assert np.isfinite(traj.states).all() and np.isfinite(traj.expert_label).all()
+    first = np.argmax(traj.pilot == EXPERT, axis=1)
+    assert (first < 15).all()
+
+
+def test_bad_gates_are_refused() -> None:
+    ac = F16()
+    ex = ExpertPilot(NDIRateController(ac), SplitS())
+    with pytest.raises(GateError, match="positive"):
+        GatedPilot(StuckPilot((0, 0, 0)), ex, 0.0)
+    with pytest.raises(GateError, match="hand_back"):
+        GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, hand_back=1.5)
+    with pytest.raises(GateError, match="same-time"):
+        GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, reference="same-time")
+    with pytest.raises(KeyError, match="guided"):
+        GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, reference="nearest")
