@@ -69,7 +69,7 @@ def test_gate_switches_exactly_at_the_threshold() -> None:
 
 
 def test_hysteresis_hands_back_only_under_the_stricter_threshold() -> None:
-    traj, gate, _, _ = _fly(StuckPilot((0.0, 3.0, 0.0)), hand_back=0.3)
+    _traj, gate, _, _ = _fly(StuckPilot((0.0, 3.0, 0.0)), hand_back=0.3)
     err, who = np.array(gate.errors), np.array(gate.who)
     back = (who[:-1] == EXPERT) & (who[1:] == LEARNER)
     assert back.any()  # the expert corrected and gave the aircraft back
@@ -82,7 +82,7 @@ def test_hysteresis_hands_back_only_under_the_stricter_threshold() -> None:
 
 
 def test_labels_are_the_experts_command_at_the_visited_state() -> None:
-    traj, gate, ac, trims = _fly(StuckPilot((0.0, 2.0, 1.0)))
+    traj, _gate, ac, trims = _fly(StuckPilot((0.0, 2.0, 1.0)))
     replay = ExpertPilot(NDIRateController(ac), SplitS())
     replay.reset(trims)
     for i in range(traj.n_samples):
@@ -93,7 +93,7 @@ def test_labels_are_the_experts_command_at_the_visited_state() -> None:
 def test_a_departing_learned_pilot_is_caught() -> None:
     """Full nose-down elevator and full aileron: alone it tumbles the aircraft; gated, the
     expert takes over within a few samples and every recorded state stays finite."""
-    traj, gate, _, _ = _fly(StuckPilot((-25.0, 21.5, 0.0)))
+    traj, _gate, _, _ = _fly(StuckPilot((-25.0, 21.5, 0.0)))
     assert np.isfinite(traj.states).all() and np.isfinite(traj.expert_label).all()
     first = np.argmax(traj.pilot == EXPERT, axis=1)
     assert (first < 15).all()

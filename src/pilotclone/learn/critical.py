@@ -15,7 +15,8 @@ whatever the pilot does and says nothing about recoverability (measured on ``the
 minimum 0, 10th percentile 26-52 deg/s by phase, median 86-143 deg/s).
 
 Stored as ``critical_error.json`` in the output folder: aircraft, maneuver, grid, the limit
-per phase and overall (min, 5th and 10th percentile and median of the per-case limits), and every case.
+per phase and overall (min, 5th and 10th percentile and median of the per-case limits) and
+every case.
 """
 
 from __future__ import annotations
