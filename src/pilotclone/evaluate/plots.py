@@ -233,3 +233,45 @@ def plot_policy_vs_expert(
     fig.tight_layout()
     paths.append(_save(fig, out_dir / f"{prefix}_states_commands.png"))
     return paths
+
+
+def plot_expert_rates_and_commands(
+    traj: Trajectory, runs: list[int], path: str | Path, *, labels: list[str] | None = None
+) -> Path:
+    """Thesis Figs. 3.3 and 3.4 for selected runs: body rates with the reference the controller
+    tracked (after envelope protection) and the maneuver's own reference, and the commanded
+    surfaces with alpha and the load factor, one column per run."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(6, len(runs), figsize=(6.5 * len(runs), 15), sharex=True)
+    axes = np.asarray(axes).reshape(6, len(runs))
+    t = traj.time_s
+    d = np.degrees(1.0)
+    for c, i in enumerate(runs):
+        for r, axis in enumerate("PQR"):
+            ax = axes[r, c]
+            ax.plot(t, traj.states[i, :, 6 + r] * d, lw=1.2, label=f"{axis} flown")
+            ax.plot(t, traj.reference_rates[i, :, r] * d, "--", lw=1, label="tracked reference")
+            ax.plot(t, traj.maneuver_rates[i, :, r] * d, ":", lw=1, label="maneuver reference")
+            ax.set_ylabel(f"{axis} (deg/s)")
+            ax.grid(alpha=0.3)
+        ax = axes[3, c]
+        for j, name in ((1, "elevator"), (2, "aileron"), (3, "rudder")):
+            ax.plot(t, traj.commands[i, :, j], lw=1, label=name)
+        ax.set_ylabel("command (deg)")
+        ax.grid(alpha=0.3)
+        axes[4, c].plot(t, traj.states[i, :, 1] * d, lw=1)
+        axes[4, c].set_ylabel("alpha (deg)")
+        axes[4, c].grid(alpha=0.3)
+        axes[5, c].plot(t, traj.load_factor[i], lw=1)
+        axes[5, c].set_ylabel("load factor (g)")
+        axes[5, c].set_xlabel("time (s)")
+        axes[5, c].grid(alpha=0.3)
+        tp = traj.meta.get("trim_points", [{}] * (i + 1))[i]
+        head = labels[c] if labels else ""
+        axes[0, c].set_title(
+            f"{head} {tp.get('speed_fps', '?'):.0f} ft/s, {tp.get('altitude_ft', '?'):.0f} ft"
+        )
+    axes[0, 0].legend(fontsize=8)
+    axes[3, 0].legend(fontsize=8)
+    return _save(fig, path)
