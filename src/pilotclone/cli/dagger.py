@@ -117,12 +117,12 @@ def dagger(
     res = run_dagger(
         policy, demos, out, cfg, aircraft=aircraft, xcg=xcg, resume=resume, progress=typer.echo
     )
-    typer.echo(f"{'iter':>4} {'train grid':>10} {'held-out':>9} {'labels':>7} {'hand-overs':>10}")
+    grids = list(cfg.eval_grids)
+    typer.echo(f"{'iter':>4} " + " ".join(f"{g:>10}" for g in grids) + "  labels  hand-overs")
     for r in res.rows:
-        tg = f"{r['thesis56_success']}/{r['thesis56_runs']}"
-        ho = f"{r['heldout72_success']}/{r['heldout72_runs']}"
+        cells = " ".join(f"{str(r[g + '_success']) + '/' + str(r[g + '_runs']):>10}" for g in grids)
         typer.echo(
-            f"{r['iteration']:>4} {tg:>10} {ho:>9} {r.get('labels_aggregated') or 0:>7} "
+            f"{r['iteration']:>4} {cells} {r.get('labels_aggregated') or 0:>7} "
             f"{r.get('hand_overs') or 0:>10}"
         )
     typer.echo(f"final policy: {res.final_policy}")

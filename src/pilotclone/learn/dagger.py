@@ -62,7 +62,7 @@ from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
 from pilotclone.policy.runtime import PolicyPilot
 from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.gate import REFERENCES, GatedPilot
-from pilotclone.sim.grids import grid_axes, grid_points
+from pilotclone.sim.grids import grid_axes, grid_points, parse_values
 from pilotclone.sim.rollout import rollout
 from pilotclone.sim.trajectory import Trajectory
 
@@ -93,6 +93,7 @@ class DaggerConfig:
     #: training budget of each retraining (a warm start needs fewer epochs than BC)
     max_epochs: int = 15
     patience: int = 4
+    #: grids by name, or ``SPEEDS@ALTITUDES`` (e.g. ``600:900:50@10000,20000``)
     train_grid: str = "thesis56"
     eval_grids: tuple[str, ...] = ("thesis56", "heldout72")
     seed: int = 0
@@ -230,7 +231,12 @@ class DaggerResult:
 
 
 def _grid_trims(ac: Aircraft, grid: str) -> tuple[list[TrimPoint], list[dict[str, Any]]]:
-    s, a = grid_points(*grid_axes(grid))
+    """A named grid, or ``SPEEDS@ALTITUDES`` (each a list or start:stop:step): every pair."""
+    if "@" in grid:
+        sp, al = grid.split("@", 1)
+        s, a = grid_points(parse_values(sp, "speeds"), parse_values(al, "altitudes"))
+    else:
+        s, a = grid_points(*grid_axes(grid))
     return trim_points(ac, s.tolist(), a.tolist())
 
 
@@ -349,7 +355,12 @@ def run_dagger(
     """The loop; see the module docstring."""
     out = Path(out)
     say = progress or (lambda _m: None)
-    load_manifest(demos)  # a complete demonstration set, or a clear error
+    spec = load_manifest(demos)["spec"]  # a complete demonstration set, or a clear error
+    if spec.get("aircraft") != aircraft or abs(float(spec.get("xcg", xcg)) - xcg) > 1e-12:
+        raise DaggerError(
+            f"{demos}: demonstrations of aircraft {spec.get('aircraft')!r} at xcg "
+            f"{spec.get('xcg')}, the loop flies {aircraft!r} at xcg {xcg}"
+        )
     start = load_checkpoint(policy)
     request = {
         "config": cfg.to_dict(),

@@ -1,0 +1,142 @@
+"""The DAgger loop: rounds, aggregation, resume, bad input (tiny networks, few points)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from pilotclone.aircraft import F16
+from pilotclone.data.windows import Runs, load_runs, read_runs
+from pilotclone.learn.bc import train
+from pilotclone.learn.critical import CriticalErrorFileError, read_critical_error
+from pilotclone.learn.dagger import CriticalData, DaggerConfig, DaggerError, run_dagger
+from pilotclone.policy import PolicyConfig
+
+NET = PolicyConfig(window=10, hidden=8, pred_hidden=8, max_epochs=1, patience=5,
+                   batch_size=256, lr=3e-3)  # fmt: skip
+LOOP = {
+    "limit_dps": 20.0,
+    "max_epochs": 1,
+    "train_grid": "650,800@12000",
+    "eval_grids": ("700@14000",),
+}
+
+
+@pytest.fixture(scope="module")
+def bc_policy(small_demos: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("bc") / "train"
+    train(small_demos, out, NET, F16().control_limits)
+    return out
+
+
+@pytest.fixture(scope="module")
+def one_loop(bc_policy: Path, small_demos: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("loop") / "d"
+    run_dagger(bc_policy, small_demos, out, DaggerConfig(iterations=1, **LOOP))
+    return out
+
+
+def _hashes(folder: Path) -> dict[str, object]:
+    """The rounds' data (hashed) and manifests (less their timing)."""
+    out: dict[str, object] = {}
+    for p in sorted((folder / "rounds").glob("round-*")):
+        if p.suffix == ".json":
+            out[p.name] = {k: v for k, v in json.loads(p.read_text()).items() if k != "seconds"}
+        else:
+            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def test_limit_dagger_rounds_and_resume(bc_policy: Path, small_demos: Path, tmp_path: Path):
+    cfg = DaggerConfig(iterations=2, **LOOP)
+    full = run_dagger(bc_policy, small_demos, tmp_path / "full", cfg)
+    assert [r["iteration"] for r in full.rows] == [0, 1, 2]
+    assert full.final_policy.is_file()
+    # interrupted after one iteration, then resumed: the same rounds, bit for bit
+    run_dagger(bc_policy, small_demos, tmp_path / "cut", DaggerConfig(iterations=1, **LOOP))
+    again = run_dagger(bc_policy, small_demos, tmp_path / "cut", cfg, resume=True)
+    assert _hashes(tmp_path / "cut") == _hashes(tmp_path / "full")
+    assert [r["labels_aggregated"] for r in again.rows[1:]] == [
+        r["labels_aggregated"] for r in full.rows[1:]
+    ]
+    # the round's aggregated samples are the expert-flown ones plus the lead-in, finite
+    t = pq.read_table(tmp_path / "full" / "rounds" / "round-000.parquet").to_pandas()
+    man = json.loads((tmp_path / "full" / "rounds" / "round-000.json").read_text())
+    assert man["labels_aggregated"] == int(t["train_mask"].sum()) > 0
+    assert np.isfinite(t.loc[t["train_mask"], ["vt_fps", "expert_elevator_deg"]]).all().all()
+    expert = (t["pilot"] == "expert").to_numpy()
+    mask = t["train_mask"].to_numpy()
+    assert mask[expert].all()  # every expert-flown sample is aggregated
+    lead = mask & ~expert
+    assert lead.sum() <= man["hand_overs"] * 25  # at most 1 s before each hand-over
+
+
+def test_aggregated_rounds_keep_run_keys_apart(one_loop: Path, small_demos: Path) -> None:
+    lim = F16().control_limits
+    demos = load_runs(small_demos, "thesis18", lim)
+    rnd = read_runs(one_loop / "rounds" / "round-000.parquet", "thesis18", lim,
+                    round_index=0)  # fmt: skip
+    both = Runs.concat([demos, rnd])
+    assert len(set(both.keys)) == both.n_runs  # the same run ids, told apart by the round
+    assert set(demos.run_ids) & set(rnd.run_ids)
+    with pytest.raises(ValueError, match="repeat"):
+        Runs.concat([demos, demos])
+    split = json.loads((one_loop / "iter-1" / "train" / "split.json").read_text())
+    rounds_in = {tuple(k) for k in split["train"] + split["validation"] + split["test"]}
+    assert any(k[0] == 0 for k in rounds_in) and any(k[0] == -1 for k in rounds_in)
+
+
+def test_critical_data_takes_the_lead_in_before_each_hand_over() -> None:
+    from pilotclone.sim.trajectory import Trajectory
+
+    n = 100
+    pilot = np.zeros((2, n), dtype=np.int8)
+    pilot[0, 60:] = 1
+    pilot[1, 10:20] = 1
+    pilot[1, 50:] = 1
+    z = np.zeros((2, n, 13))
+    traj = Trajectory(np.arange(n) * 0.04, z, np.zeros((2, n, 4)), np.zeros((2, n, 4)),
+                      np.zeros((2, n)), np.zeros((2, n, 3)), pilot, np.zeros((2, n, 4)),
+                      ("policy", "expert"))  # fmt: skip
+    m = CriticalData(lead_in_s=0.2).select(traj)
+    assert np.flatnonzero(m[0]).tolist() == list(range(55, 100))
+    assert np.flatnonzero(m[1]).tolist() == list(range(5, 20)) + list(range(45, 100))
+
+
+def test_bad_requests_are_refused_and_leave_rounds_untouched(
+    bc_policy: Path, small_demos: Path, one_loop: Path, tmp_path: Path
+) -> None:
+    out = one_loop
+    before = _hashes(out)
+    with pytest.raises(KeyError, match="limit, dagger, dart"):
+        DaggerConfig(method="lazy")
+    with pytest.raises(DaggerError, match="iterations"):
+        DaggerConfig(iterations=0)
+    with pytest.raises(DaggerError, match="already holds"):
+        run_dagger(bc_policy, small_demos, out, DaggerConfig(iterations=2, **LOOP))
+    with pytest.raises(DaggerError, match="another request"):
+        other = DaggerConfig(iterations=2, **{**LOOP, "limit_dps": 30.0})
+        run_dagger(bc_policy, small_demos, out, other, resume=True)
+    with pytest.raises(DaggerError, match="aircraft"):
+        run_dagger(bc_policy, small_demos, tmp_path / "x", DaggerConfig(**LOOP), xcg=0.30)
+    assert _hashes(out) == before
+
+
+def test_critical_error_file_of_another_aircraft_or_maneuver(tmp_path: Path) -> None:
+    f = tmp_path / "critical_error.json"
+    f.write_text(json.dumps({"aircraft": "f16", "maneuver": "loop", "limit_dps": 20.0,
+                             "per_phase": {}, "cases": [], "grid": {}}))  # fmt: skip
+    with pytest.raises(CriticalErrorFileError, match="maneuver 'loop'"):
+        read_critical_error(tmp_path, aircraft="f16", maneuver="split-s")
+    with pytest.raises(CriticalErrorFileError, match="aircraft 'f16'"):
+        read_critical_error(f, aircraft="c172", maneuver="loop")
+    f.write_text("{not json")
+    with pytest.raises(CriticalErrorFileError, match="not a valid"):
+        read_critical_error(f, aircraft="f16", maneuver="split-s")
+    with pytest.raises(CriticalErrorFileError, match="no critical-error file"):
+        read_critical_error(tmp_path / "none.json", aircraft="f16", maneuver="split-s")
