@@ -148,8 +148,9 @@ def plot_demos(demos_parquet: str | Path, out_dir: str | Path) -> list[Path]:
     return paths
 
 
-def plot_training_curves(metrics: list[dict], path: str | Path) -> Path:
-    """Per-actuator train/validation MSE over epochs (thesis Fig. 3.7)."""
+def plot_training_curves(metrics: list[dict], path: str | Path, *, title: str = "") -> Path:
+    """Per-actuator train/validation MSE over epochs (thesis Fig. 3.7; Figs. 3.10, 3.12, 3.14
+    for the Limit-DAgger iterations)."""
     path = Path(path)
     ep = [m["epoch"] for m in metrics]
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
@@ -161,7 +162,7 @@ def plot_training_curves(metrics: list[dict], path: str | Path) -> Path:
         ax.legend()
     for ax in axes[-1]:
         ax.set_xlabel("epoch")
-    fig.suptitle("Behaviour cloning: per-actuator MSE (thesis Fig. 3.7)")
+    fig.suptitle(title or "Behaviour cloning: per-actuator MSE (thesis Fig. 3.7)")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -274,4 +275,52 @@ def plot_expert_rates_and_commands(
         )
     axes[0, 0].legend(fontsize=8)
     axes[3, 0].legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_split_s_small_multiples(
+    flown: Trajectory,
+    expert: Trajectory,
+    success: list[bool],
+    path: str | Path,
+    *,
+    title: str = "",
+) -> Path:
+    """One small panel per trim point: the vertical profile of the Split-S (distance along
+    the initial heading vs altitude) flown by the pilot (green: verdict passed, red: failed;
+    it ends where the run diverged) over the expert's from the same point (grey)."""
+    path = Path(path)
+    n = flown.batch_size
+    cols = int(np.ceil(np.sqrt(n * 1.5)))
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(1.9 * cols, 1.6 * rows), squeeze=False)
+    trims = flown.meta.get("trim_points") or [{}] * n
+    for i, ax in enumerate(axes.ravel()):
+        if i >= n:
+            ax.axis("off")
+            continue
+        for traj, style in ((expert, {"color": "0.6", "lw": 2.0}), (flown, None)):
+            x = traj.states[i]
+            with np.errstate(invalid="ignore"):  # up to where the run left the physical range
+                ok = np.cumprod(
+                    np.isfinite(x).all(axis=1) & (x[:, 0] > 50.0) & (x[:, 0] < 3000.0)
+                ).astype(bool)
+            x = x[ok]
+            if x.shape[0] == 0:
+                continue
+            psi0 = x[0, 5]
+            fwd = np.cos(psi0) * (x[:, 9] - x[0, 9]) + np.sin(psi0) * (x[:, 10] - x[0, 10])
+            if style is None:
+                style = {"color": "tab:green" if success[i] else "tab:red", "lw": 1.0}
+            ax.plot(fwd / 1000.0, x[:, 11] / 1000.0, **style)
+        tp = trims[i]
+        ax.set_title(f"{tp.get('speed_fps', 0):.0f}/{tp.get('altitude_ft', 0) / 1000:.1f}k",
+                     fontsize=7)  # fmt: skip
+        ax.tick_params(labelsize=5)
+    fig.suptitle(
+        (title + " — " if title else "")
+        + "distance along the initial heading (kft) vs altitude (kft); grey: expert",
+        fontsize=9,
+    )
+    fig.tight_layout()
     return _save(fig, path)

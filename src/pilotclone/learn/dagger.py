@@ -56,7 +56,7 @@ from pilotclone.data.demos import load_manifest
 from pilotclone.data.files import json_default, trajectory_table, write_table_atomic
 from pilotclone.errors import PilotcloneError, UnknownNameError
 from pilotclone.evaluate.closed_loop import evaluate_pilot, fly_expert, trim_points
-from pilotclone.learn.bc import TrainingError, train
+from pilotclone.learn.bc import TrainingError, read_metrics, train
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
 from pilotclone.policy.runtime import PolicyPilot
@@ -437,6 +437,13 @@ def run_dagger(
                 resume=has_last,
             )
         t_train = time.perf_counter() - t1
+        from pilotclone.evaluate.plots import plot_training_curves
+
+        plot_training_curves(
+            read_metrics(train_dir),
+            out / f"iter-{it}" / "figures" / "mse_per_actuator.png",
+            title=f"{cfg.method} iteration {it}: per-actuator MSE",
+        )
         current_path = train_dir / "checkpoints" / "best.pt"
         current = load_checkpoint(current_path)
         say(f"iteration {it}: evaluating the pure learned pilot")
@@ -470,12 +477,21 @@ def _evaluate_row(
     if path.is_file():
         rep = json.loads(path.read_text())
     else:
+        from pilotclone.evaluate.plots import plot_split_s_small_multiples
+
         rep = {}
         for g, (trims, skipped, expert) in eval_sets.items():
-            ev, _, _ = evaluate_pilot(
+            ev, flown, _ = evaluate_pilot(
                 PolicyPilot.for_aircraft(ckpt, ac), ac, trims, expert=expert, skipped=skipped
             )
             rep[g] = ev.to_dict()
+            plot_split_s_small_multiples(
+                flown,
+                expert,
+                [r.success for r in ev.runs],
+                folder / "figures" / f"split_s_{g}.png",
+                title=f"iteration {it}, {g}: {ev.n_success}/{len(ev.runs)} succeeded",
+            )
         write_text_atomic(path, json.dumps(rep, indent=1, default=json_default))
     row: dict[str, Any] = {"iteration": it}
     for g, r in rep.items():
