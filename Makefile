@@ -1,5 +1,7 @@
 # pilotclone: `make run` (set up + main job) and `make test` (set up + tests); each creates .venv.
 PYTHON ?= python3
+FEATURES ?= dcm24
+DAGGER_OPTS ?=
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
@@ -13,12 +15,17 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# demonstrations -> behaviour cloning -> critical error -> 3 Limit-DAgger iterations -> evaluation
 run: $(STAMP)
 	$(BIN)/pilotclone demos --out runs/default --grid thesis56
 	$(BIN)/pilotclone plot demos runs/default
-	rm -rf runs/default/train
-	$(BIN)/pilotclone train --data runs/default --out runs/default/train
-	$(BIN)/pilotclone evaluate --policy runs/default/train --save runs/default/evaluation
+	rm -rf runs/default/train runs/default/critical runs/default/dagger runs/default/evaluation
+	$(BIN)/pilotclone train --data runs/default --out runs/default/train --features $(FEATURES)
+	$(BIN)/pilotclone critical-error --out runs/default/critical \
+		--speeds 600,750,900 --altitudes 10000,15000,20000
+	$(BIN)/pilotclone dagger --policy runs/default/train --demos runs/default \
+		--critical runs/default/critical --out runs/default/dagger --iterations 3 $(DAGGER_OPTS)
+	$(BIN)/pilotclone evaluate --policy runs/default/dagger --save runs/default/evaluation
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -17,7 +17,9 @@ def critical_error(
     out: Annotated[Path, typer.Option(help="Folder to write critical_error.json to.")],
     aircraft: Aircraft = "f16",
     maneuver: Annotated[str, typer.Option(help="Maneuver: split-s.")] = "split-s",
-    grid: Annotated[str, typer.Option(help="Named grid of trim points.")] = "thesis56",
+    grid: Annotated[str | None, typer.Option(help="Named grid (default thesis56).")] = None,
+    speeds: Annotated[str | None, typer.Option(help="Speeds ft/s (instead of a grid).")] = None,
+    altitudes: Annotated[str | None, typer.Option(help="Altitudes ft (with --speeds).")] = None,
     xcg: Xcg = 0.35,
     iterations: Annotated[int, typer.Option(help="Bisection steps (resolution).")] = 5,
     max_error: Annotated[float, typer.Option(help="Largest error tried, deg/s.")] = 240.0,
@@ -28,17 +30,17 @@ def critical_error(
     from pilotclone.errors import UnknownNameError
     from pilotclone.evaluate.closed_loop import trim_points
     from pilotclone.learn.critical import search_critical_error
-    from pilotclone.sim.grids import grid_axes, grid_points
+    from pilotclone.sim.grids import resolve_points
 
     if maneuver != "split-s":
         raise UnknownNameError("maneuver", maneuver, ("split-s",))
     if iterations < 1:
         raise ValueError(f"--iterations must be >= 1, got {iterations}")
+    pts = resolve_points(grid, speeds, altitudes, default="thesis56")
     ac = get_aircraft(aircraft, xcg=xcg)
-    s, a = grid_points(*grid_axes(grid))
-    trims, _ = trim_points(ac, s.tolist(), a.tolist())
+    trims, _ = trim_points(ac, pts.speeds_fps, pts.altitudes_ft)
     ce = search_critical_error(
-        ac, trims, iterations=iterations, max_error_dps=max_error, grid_name=grid
+        ac, trims, iterations=iterations, max_error_dps=max_error, grid_name=pts.name
     )
     path = ce.write(out)
     if as_json:

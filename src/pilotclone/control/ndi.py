@@ -153,6 +153,15 @@ class NDIRateController:
         body rates ``rate_ref`` (B, 3) rad/s, reference speeds ``speed_ref`` (B,) ft/s and the
         trim throttle (B,) the speed loop works around. The reference actually tracked (after
         protection) is kept in :attr:`tracked_reference`."""
+        # far outside the envelope (a departed aircraft) the model's numbers overflow; such
+        # rows get a held command below, and the others are unaffected
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            return self._command(x, u, rate_ref, speed_ref, throttle_trim)
+
+    def _command(
+        self, x: Array, u: Array, rate_ref: Array, speed_ref: Array, throttle_trim: Array
+    ) -> Array:
+        """See :meth:`command`."""
         cfg = self.config
         b = x.shape[0]
         h = cfg.fd_step_deg
