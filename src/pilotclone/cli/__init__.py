@@ -43,6 +43,7 @@ app.command("convert-checkpoint")(checkpoint.convert_checkpoint)
 bench_app.command("sim")(bench.bench_sim)
 bench_app.command("demos")(bench.bench_demos)
 bench_app.command("policy")(bench.bench_policy)
+bench_app.command("dagger")(bench.bench_dagger)
 
 
 def main() -> None:  # pragma: no cover

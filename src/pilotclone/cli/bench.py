@@ -1,8 +1,9 @@
-"""``pilotclone bench sim|demos|policy``: speed figures, with ratios to peers."""
+"""``pilotclone bench sim|demos|policy|dagger``: speed figures, with ratios to peers."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -40,3 +41,18 @@ def bench_policy(
 
     r = run_policy_benchmark(policy=policy, full=full)
     typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_policy_benchmark(r))
+
+
+@user_errors()
+def bench_dagger(
+    policy: Annotated[Path, typer.Option(help="Starting policy (checkpoint or training run).")],
+    demos: Annotated[Path, typer.Option(help="Run folder with demos/.")],
+    grid: GridBench = "thesis56",
+    limit: Annotated[float, typer.Option(help="Gate limit, deg/s.")] = 26.0,
+    as_json: AsJson = False,
+) -> None:
+    """Seconds of one Limit-DAgger iteration: simulation and retraining, against 5 minutes."""
+    from pilotclone.bench.dagger import format_dagger_benchmark, run_dagger_benchmark
+
+    r = run_dagger_benchmark(policy, demos, grid=grid, limit_dps=limit)
+    typer.echo(json.dumps(r.as_dict(), indent=2) if as_json else format_dagger_benchmark(r))
