@@ -67,15 +67,15 @@ def dagger(
     ] = None,
     margin: Annotated[float, typer.Option(help="Gate threshold = limit x margin.")] = 1.0,
     hand_back: Annotated[
-        float | None, typer.Option(help="Hand back below this fraction of the threshold.")
-    ] = None,
+        float, typer.Option(help="Hand back below this fraction of the threshold (0: never).")
+    ] = 0.3,
     reference: Annotated[str, typer.Option(help="Gate reference: guided or same-time.")] = (
         "guided"
     ),
     lead_in: Annotated[float, typer.Option(help="Seconds before a hand-over kept.")] = 1.0,
     beta0: Annotated[float, typer.Option(help="DAgger: expert share, iteration 1.")] = 0.5,
     noise: Annotated[float, typer.Option(help="DART: noise, fraction of limits.")] = 0.05,
-    epochs: Annotated[int, typer.Option(help="Epoch limit of each retraining.")] = 15,
+    epochs: Annotated[int, typer.Option(help="Epoch limit of each retraining.")] = 10,
     from_scratch: Annotated[
         bool, typer.Option(help="Retrain from scratch instead of a warm start.")
     ] = False,

@@ -9,9 +9,13 @@ Methods (the aggregation strategy is a small object, :data:`STRATEGIES`):
 
 * ``limit`` — Limit-DAgger: the gate (:class:`~pilotclone.sim.gate.GatedPilot`) lets the
   learned pilot fly until its rate-tracking error passes the critical limit (from the
-  critical-error search, times a margin); the expert takes over. Aggregated: the critical
-  data — the expert-flown corrective segments plus a lead-in of ``lead_in_s`` before each
-  hand-over (the states that led to it).
+  critical-error search, times a margin); the expert takes over and, by default, hands back
+  once the error is under 0.3 x the threshold (hysteresis), so one run shows the learned
+  pilot's errors in every phase, not only the first. Aggregated: the critical data — the
+  expert-flown corrective segments plus a lead-in of ``lead_in_s`` before each hand-over
+  (the states that led to it). Measured on ``heldout72`` from the same behaviour-cloned
+  ``dcm24`` pilot: 29/72 after 3 iterations with hand-back against 7/72 without, with half
+  the expert labels.
 * ``dagger`` — classic DAgger (Ross et al. 2011): a mixture pilot, the expert's command with
   probability ``beta_i`` at each step (``beta_i = beta0 * decay^(i-1)``, or linear to 0);
   every visited state labelled and aggregated.
@@ -82,7 +86,8 @@ class DaggerConfig:
     #: the gate's critical limit (deg/s) when no critical-error file is given
     limit_dps: float | None = None
     margin: float = 1.0
-    hand_back: float | None = None
+    #: hand back to the learned pilot below this fraction of the threshold (0 or None: never)
+    hand_back: float | None = 0.3
     reference: str = "guided"
     lead_in_s: float = 1.0
     beta0: float = 0.5
@@ -91,7 +96,7 @@ class DaggerConfig:
     dart_noise: float = 0.05
     warm_start: bool = True
     #: training budget of each retraining (a warm start needs fewer epochs than BC)
-    max_epochs: int = 15
+    max_epochs: int = 10
     patience: int = 4
     #: grids by name, or ``SPEEDS@ALTITUDES`` (e.g. ``600:900:50@10000,20000``)
     train_grid: str = "thesis56"

@@ -17,9 +17,9 @@ error is ``||(p, q, r) - (p, q, r)_ref||`` in deg/s against one of two reference
 
 The learned pilot flies while the error is at most ``limit_dps x margin``; above it the expert
 takes over. Control goes back when the error falls below ``hand_back x limit_dps x margin``
-(hysteresis) or never (``hand_back=None``, the default: once the expert has the aircraft it
-finishes the run). The switch acts on the state of the step it is decided at: the command of
-that step is already the new pilot's.
+(hysteresis; the Limit-DAgger loop's default is 0.3) or never (``hand_back=None`` or 0: once
+the expert has the aircraft it finishes the run). The switch acts on the state of the step
+it is decided at: the command of that step is already the new pilot's.
 """
 
 from __future__ import annotations
@@ -61,7 +61,9 @@ class GatedPilot:
             raise UnknownNameError("gate reference", reference, REFERENCES)
         if not (limit_dps > 0 and margin > 0):
             raise GateError(f"limit_dps and margin must be positive, got {limit_dps}, {margin}")
-        if hand_back is not None and not 0.0 <= hand_back < 1.0:
+        if hand_back == 0.0:
+            hand_back = None  # 0: never hand back
+        if hand_back is not None and not 0.0 < hand_back < 1.0:
             raise GateError(f"hand_back must be in [0, 1) or None, got {hand_back}")
         if reference == "same-time" and expert_flight is None:
             raise GateError("the same-time reference needs the expert's flight (expert_flight)")
