@@ -6,6 +6,7 @@ and the run's metadata as JSON, so that pandas/polars read the file without this
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -121,6 +122,17 @@ def read_trajectory_table(path: str | Path) -> tuple[pa.Table, dict[str, Any]]:
             f"version {SCHEMA_VERSION}"
         )
     return table, meta
+
+
+def content_hash(paths: list[Path] | tuple[Path, ...]) -> str:
+    """sha256 of the files' bytes, in order: what a training or a round manifest records to
+    tell that its data did not change."""
+    h = hashlib.sha256()
+    for p in paths:
+        with Path(p).open("rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
 
 
 def json_default(o: object) -> object:

@@ -19,7 +19,6 @@ where an uninterrupted one ends.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -33,6 +32,7 @@ import torch
 from pilotclone.aircraft.base import ControlLimits
 from pilotclone.atomic import write_text_atomic
 from pilotclone.data.features import feature_names, scaler_ranges
+from pilotclone.data.files import content_hash
 from pilotclone.data.windows import (
     ACTUATORS,
     MinMaxScaler,
@@ -173,7 +173,7 @@ def train(
     ws_tr = WindowSet.build(train_runs, scaler, w)
     ws_va = WindowSet.build(val_runs, scaler, w)
     ws_te = WindowSet.build(test_runs, scaler, w)
-    data_hash = _data_hash([Path(data_dir) / "demos" / "demos.parquet", *map(Path, rounds)])
+    data_hash = content_hash([Path(data_dir) / "demos" / "demos.parquet", *map(Path, rounds)])
 
     torch.manual_seed(config.seed)
     model = CompositeLSTMAutoencoder(runs.features.shape[-1], config)
@@ -354,16 +354,6 @@ def train(
 def _keys(runs: Runs) -> list[list[int]]:
     """``[round, run_id]`` of each run (round -1: the demonstrations)."""
     return [list(k) for k in runs.keys]
-
-
-def _data_hash(paths: list[Path]) -> str:
-    """Content hash (sha256) of the data files a training reads, in order."""
-    h = hashlib.sha256()
-    for p in paths:
-        with p.open("rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-    return h.hexdigest()
 
 
 def _check_init(init: PolicyCheckpoint, config: PolicyConfig) -> None:

@@ -40,7 +40,6 @@ not flown again, an unfinished training continues from its ``last.pt``.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import time
@@ -57,7 +56,12 @@ from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.atomic import write_text_atomic
 from pilotclone.control import NDIRateController
 from pilotclone.data.demos import load_manifest
-from pilotclone.data.files import json_default, trajectory_table, write_table_atomic
+from pilotclone.data.files import (
+    content_hash,
+    json_default,
+    trajectory_table,
+    write_table_atomic,
+)
 from pilotclone.errors import PilotcloneError, UnknownNameError
 from pilotclone.evaluate.closed_loop import evaluate_pilot, fly_expert, trim_points
 from pilotclone.learn.bc import TrainingError, read_metrics, train
@@ -245,21 +249,13 @@ def _grid_trims(ac: Aircraft, grid: str) -> tuple[list[TrimPoint], list[dict[str
     return trim_points(ac, s.tolist(), a.tolist())
 
 
-def _file_hash(p: Path) -> str:
-    h = hashlib.sha256()
-    with p.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def round_complete(rounds_dir: Path, k: int) -> bool:
     """A round is complete when its data and manifest exist and the manifest's hash matches."""
     data, man = rounds_dir / f"round-{k:03d}.parquet", rounds_dir / f"round-{k:03d}.json"
     if not (data.is_file() and man.is_file()):
         return False
     try:
-        return json.loads(man.read_text()).get("sha256") == _file_hash(data)
+        return json.loads(man.read_text()).get("sha256") == content_hash([data])
     except (OSError, ValueError):
         return False
 
@@ -338,7 +334,7 @@ def write_round(
         "expert_flown_fraction": float(flown_by_expert[finite].mean()) if finite.any() else 0.0,
         "gated_success": int(sum(v.success for v in verdicts)),
         **info,
-        "sha256": _file_hash(data),
+        "sha256": content_hash([data]),
     }
     write_text_atomic(
         rounds_dir / f"round-{k:03d}.json", json.dumps(manifest, indent=1, default=json_default)
