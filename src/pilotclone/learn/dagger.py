@@ -416,7 +416,6 @@ def run_dagger(
             mask = STRATEGIES[cfg.method](**_strategy_args(cfg)).select(traj)
             t_sim = time.perf_counter() - t0
             man = write_round(rounds_dir, k, traj, mask, {**info, "seconds": t_sim})
-        t1 = time.perf_counter()
         train_dir = out / f"iter-{it}" / "train"
         pc = replace(
             current.config,
@@ -437,7 +436,8 @@ def run_dagger(
                 init=current if cfg.warm_start else None,
                 resume=has_last,
             )
-        t_train = time.perf_counter() - t1
+        # the epochs' own time (so a resumed loop reports what the training took, not 0)
+        t_train = float(sum(m.get("seconds", 0.0) for m in read_metrics(train_dir)))
         from pilotclone.evaluate.plots import plot_training_curves
 
         plot_training_curves(
