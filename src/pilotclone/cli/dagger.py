@@ -127,4 +127,4 @@ def dagger(
             f"{r['iteration']:>4} {cells} {r.get('labels_aggregated') or 0:>7} "
             f"{r.get('hand_overs') or 0:>10}"
         )
-    typer.echo(f"final policy: {res.final_policy}")
+    typer.echo(f"final policy: {res.final_policy} (iteration {res.selected})")

@@ -32,7 +32,8 @@ On disk (``OUT``)::
     OUT/iter-1/train/               the retrained policy (a training run folder)
     OUT/iter-1/evaluation.json      the pure learned pilot on the training and held-out grids
     OUT/summary.json                one row per iteration (and the starting policy)
-    OUT/checkpoints/best.pt         the final policy (copy of the last iteration's)
+    OUT/checkpoints/best.pt         the final policy: the iteration that succeeds most often on
+                                    the training grid (``final.json`` says which)
 
 An interrupted loop resumes at the last complete step (``resume=True``): complete rounds are
 not flown again, an unfinished training continues from its ``last.pt``.
@@ -233,6 +234,8 @@ STRATEGIES = {"limit": CriticalData, "dagger": AllVisited, "dart": AllVisited}
 class DaggerResult:
     out: Path
     rows: list[dict[str, Any]] = field(default_factory=list)
+    #: the iteration whose policy is the loop's final one (0: the starting policy)
+    selected: int = 0
 
     @property
     def final_policy(self) -> Path:
@@ -402,7 +405,6 @@ def run_dagger(
     result = DaggerResult(out)
     result.rows.append(_evaluate_row(0, start, ac, eval_sets, out / "iter-0", None))
     current = start
-    current_path = Path(policy)
     for it in range(1, cfg.iterations + 1):
         k = it - 1
         t0 = time.perf_counter()
@@ -445,8 +447,7 @@ def run_dagger(
             out / f"iter-{it}" / "figures" / "mse_per_actuator.png",
             title=f"{cfg.method} iteration {it}: per-actuator MSE",
         )
-        current_path = train_dir / "checkpoints" / "best.pt"
-        current = load_checkpoint(current_path)
+        current = load_checkpoint(train_dir / "checkpoints" / "best.pt")
         say(f"iteration {it}: evaluating the pure learned pilot")
         row = _evaluate_row(it, current, ac, eval_sets, out / f"iter-{it}", man)
         row["seconds_simulation"] = t_sim
@@ -455,9 +456,25 @@ def run_dagger(
         write_text_atomic(
             out / "summary.json", json.dumps(result.rows, indent=1, default=json_default)
         )
+    # the final policy: the iteration whose pure learned pilot succeeds most often on the
+    # training grid (closed loop; the held-out grid never chooses), the latest on a tie —
+    # a warm-started retraining picks its checkpoint by validation MSE, which does not rank
+    # closed-loop flights, and an iteration can fly worse than the one before it
+    key = f"{cfg.train_grid}_success"
+    paths = [Path(policy)] + [out / f"iter-{i}" / "train" / "checkpoints" / "best.pt"
+                              for i in range(1, cfg.iterations + 1)]  # fmt: skip
+    chosen = cfg.iterations
+    if all(key in r for r in result.rows):
+        chosen = max(range(len(result.rows)), key=lambda i: (result.rows[i][key], i))
+    result.selected = chosen
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(current_path, out / "checkpoints" / ".best.pt.tmp")
+    shutil.copyfile(paths[chosen], out / "checkpoints" / ".best.pt.tmp")
     (out / "checkpoints" / ".best.pt.tmp").replace(out / "checkpoints" / "best.pt")
+    write_text_atomic(
+        out / "final.json",
+        json.dumps({"iteration": chosen, "selected_by": key if key in result.rows[0] else
+                    "last iteration", "policy": str(paths[chosen])}, indent=1),
+    )  # fmt: skip
     return result
 
 
