@@ -57,6 +57,9 @@ def test_limit_dagger_rounds_and_resume(bc_policy: Path, small_demos: Path, tmp_
     full = run_dagger(bc_policy, small_demos, tmp_path / "full", cfg)
     assert [r["iteration"] for r in full.rows] == [0, 1, 2]
     assert full.final_policy.is_file()
+    # no evaluation on the training grid here: the final policy is the last iteration's
+    final = json.loads((tmp_path / "full" / "final.json").read_text())
+    assert final["iteration"] == full.selected == 2 and final["selected_by"] == "last iteration"
     # interrupted after one iteration, then resumed: the same rounds, bit for bit
     run_dagger(bc_policy, small_demos, tmp_path / "cut", DaggerConfig(iterations=1, **LOOP))
     again = run_dagger(bc_policy, small_demos, tmp_path / "cut", cfg, resume=True)
