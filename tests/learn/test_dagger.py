@@ -53,7 +53,8 @@ def _hashes(folder: Path) -> dict[str, object]:
 
 
 def test_limit_dagger_rounds_and_resume(bc_policy: Path, small_demos: Path, tmp_path: Path):
-    cfg = DaggerConfig(iterations=2, **LOOP)
+    quick = {**LOOP, "eval_grids": ()}  # rounds and retraining only: no evaluation flights
+    cfg = DaggerConfig(iterations=2, **quick)
     full = run_dagger(bc_policy, small_demos, tmp_path / "full", cfg)
     assert [r["iteration"] for r in full.rows] == [0, 1, 2]
     assert full.final_policy.is_file()
@@ -61,7 +62,7 @@ def test_limit_dagger_rounds_and_resume(bc_policy: Path, small_demos: Path, tmp_
     final = json.loads((tmp_path / "full" / "final.json").read_text())
     assert final["iteration"] == full.selected == 2 and final["selected_by"] == "last iteration"
     # interrupted after one iteration, then resumed: the same rounds, bit for bit
-    run_dagger(bc_policy, small_demos, tmp_path / "cut", DaggerConfig(iterations=1, **LOOP))
+    run_dagger(bc_policy, small_demos, tmp_path / "cut", DaggerConfig(iterations=1, **quick))
     again = run_dagger(bc_policy, small_demos, tmp_path / "cut", cfg, resume=True)
     assert _hashes(tmp_path / "cut") == _hashes(tmp_path / "full")
     assert [r["labels_aggregated"] for r in again.rows[1:]] == [
