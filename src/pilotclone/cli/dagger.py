@@ -85,6 +85,7 @@ def dagger(
     resume: Annotated[bool, typer.Option(help="Continue the loop in OUT.")] = False,
 ) -> None:
     """Limit-DAgger (and classic DAgger / DART): fly, aggregate, retrain, evaluate."""
+    from pilotclone.data.demos import load_manifest
     from pilotclone.learn.critical import read_critical_error
     from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
     from pilotclone.policy.checkpoint import load_checkpoint
@@ -96,12 +97,8 @@ def dagger(
         )
     if critical is not None:
         limit = read_critical_error(critical, aircraft=aircraft, maneuver="split-s").limit_dps
-    start = load_checkpoint(policy)
-    from pilotclone.data.demos import load_manifest
-    from pilotclone.data.features import feature_names
-
+    load_checkpoint(policy)  # a clear error before any flying: missing, damaged or unsafe
     load_manifest(demos)
-    feature_names(start.config.feature_set)
     cfg = DaggerConfig(
         method=method,
         iterations=iterations,
