@@ -248,8 +248,10 @@ def evaluate_pilot(
             f"the expert reference has {expert.batch_size} runs, the trim points {len(trims)}"
         )
     flown = rollout(aircraft, pilot, trims, maneuver="split-s")
-    dist = compare_runs(flown, expert, aircraft.control_limits)
-    smooth = split_s_smoothness(flown)
+    # a departed run's samples can be huge or NaN; its figures are then NaN, quietly
+    with np.errstate(invalid="ignore", over="ignore"):
+        dist = compare_runs(flown, expert, aircraft.control_limits)
+        smooth = split_s_smoothness(flown)
     runs = []
     for i, tp in enumerate(trims):
         runs.append(
