@@ -144,3 +144,32 @@ def test_critical_error_file_of_another_aircraft_or_maneuver(tmp_path: Path) -> 
         read_critical_error(f, aircraft="f16", maneuver="split-s")
     with pytest.raises(CriticalErrorFileError, match="no critical-error file"):
         read_critical_error(tmp_path / "none.json", aircraft="f16", maneuver="split-s")
+
+
+def test_samples_past_the_physical_range_are_never_targets(tmp_path: Path) -> None:
+    """A run whose aircraft left the physical range (here: speed blown up from sample 300,
+    finite but meaningless) contributes no targets from there, and no overflow reaches the
+    features."""
+    import pyarrow as pa
+
+    from pilotclone.data.files import trajectory_table, write_table_atomic
+    from pilotclone.evaluate.closed_loop import fly_expert
+    from pilotclone.sim.trajectory import Trajectory
+
+    ac = F16()
+    tr = fly_expert(ac, ac.trim_batch([700.0, 750.0], [14000.0, 14000.0]))
+    x = np.array(tr.states)
+    x[0, 300:, 0] = 1e39  # beyond float32
+    bad = Trajectory(
+        tr.time_s, x, tr.commands, tr.controls, tr.load_factor, tr.reference_rates, tr.pilot,
+        tr.expert_label, tr.pilot_names, tr.meta,
+    )  # fmt: skip
+    t = trajectory_table(bad)
+    n = t.num_rows
+    t = t.append_column("train_mask", pa.array(np.ones(n, dtype=bool)))
+    t = t.append_column("success", pa.array(np.ones(n, dtype=bool)))
+    path = write_table_atomic(t, tmp_path / "round-000.parquet", {})
+    runs = read_runs(path, "dcm24", ac.control_limits, round_index=0)
+    assert runs.mask[0, :300].all() and not runs.mask[0, 300:].any() and runs.mask[1].all()
+    assert np.isfinite(runs.features).all()
+    assert np.abs(runs.features.astype(np.float32)).max() < 1e6

@@ -20,6 +20,10 @@ from pilotclone.data.files import (
     read_trajectory_table,
 )
 
+#: the model's physical range (as the evaluation's): a sample outside it is never a target
+PHYSICAL_SPEED_FPS = (50.0, 3000.0)
+PHYSICAL_ALPHA_RAD = np.pi / 2
+
 COMMAND_COLUMNS = tuple(f"cmd_{c}" for c in CONTROL_COLUMNS)
 ACTUATORS = ("throttle", "elevator", "aileron", "rudder")
 
@@ -128,9 +132,11 @@ def read_runs(
     allow_nonfinite: bool = True,
 ) -> Runs:
     """Runs of one trajectory file (a demonstration set or a DAgger round). A ``train_mask``
-    column, where present, selects the training targets; samples whose state or label is not
-    finite are never targets (``allow_nonfinite=False`` refuses such runs instead), and their
-    features are zeroed so that no NaN reaches a tensor."""
+    column, where present, selects the training targets; from the first sample whose state,
+    label or features are not finite, or whose speed or alpha leaves the physical range
+    (:data:`PHYSICAL_SPEED_FPS`, :data:`PHYSICAL_ALPHA_RAD`), no sample of the run is a target
+    (``allow_nonfinite=False`` refuses such runs instead), and those samples' features are
+    zeroed so that no NaN or overflow reaches a tensor."""
     path = Path(path)
     table, _ = read_trajectory_table(path)
     need = (
@@ -163,7 +169,15 @@ def read_runs(
 
     states = np.stack([grid(c) for c in STATE_COLUMNS], axis=-1)
     labels = np.stack([grid(c) for c in LABEL_COLUMNS], axis=-1)
-    finite = np.isfinite(states).all(axis=-1) & np.isfinite(labels).all(axis=-1)
+    with np.errstate(invalid="ignore"):
+        finite = (
+            np.isfinite(states).all(axis=-1)
+            & np.isfinite(labels).all(axis=-1)
+            # inside the model's physical range (a departed aircraft's finite numbers are not)
+            & (states[..., 0] > PHYSICAL_SPEED_FPS[0])
+            & (states[..., 0] < PHYSICAL_SPEED_FPS[1])
+            & (np.abs(states[..., 1]) < PHYSICAL_ALPHA_RAD)
+        )
     finite = np.cumprod(finite, axis=1).astype(bool)  # up to the first bad sample
     if not allow_nonfinite and not finite.all():
         bad = sorted(set(uniq[~finite.all(axis=1)].tolist()))
@@ -176,7 +190,9 @@ def read_runs(
     an = np.where(finite, grid("an_g"), 0.0)
     targets = limits.normalise(np.where(finite[..., None], labels, 0.0))
     time_s = grid("time_s")[0]
-    feats = compute_features(feature_set, states, applied, an, time_s, states[:, :1])
+    with np.errstate(invalid="ignore", over="ignore"):
+        feats = compute_features(feature_set, states, applied, an, time_s, states[:, :1])
+        finite &= np.cumprod(np.isfinite(feats).all(axis=-1), axis=1).astype(bool)
     feats = np.where(finite[..., None], feats, 0.0)
     mask = finite & (grid("train_mask").astype(bool) if extra else True)
     return Runs(

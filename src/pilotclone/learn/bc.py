@@ -330,6 +330,11 @@ def train(
         if progress:
             progress(epoch, config.max_epochs, rec)
 
+    if not (ckpt_dir / "best.pt").is_file():
+        raise TrainingError(
+            f"{out}: the validation loss never became finite in {epoch} epochs, so no "
+            "checkpoint was kept; the data or the learning rate make the training diverge"
+        )
     best = read_blob(ckpt_dir / "best.pt")
     model.load_state_dict(best["state_dict"])
     test = evaluate_windows(model, ws_te, config)
