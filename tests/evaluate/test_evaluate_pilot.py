@@ -8,7 +8,12 @@ import numpy as np
 
 from pilotclone.aircraft import F16
 from pilotclone.control import NDIRateController
-from pilotclone.evaluate.closed_loop import Evaluation, evaluate_pilot, fly_expert, trim_points
+from pilotclone.evaluate.closed_loop import (
+    Evaluation,
+    evaluate_pilot,
+    expert_reference,
+    trim_points,
+)
 from pilotclone.maneuvers import SplitS
 from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.gate import GatedPilot
@@ -35,7 +40,7 @@ def test_expert_hold_and_gate_by_one_code_path() -> None:
     ac = F16()
     trims, skipped = trim_points(ac, [650.0, 850.0, 5000.0], [12000.0, 18000.0, 15000.0])
     assert len(trims) == 2 and "5000" in json.dumps(skipped)  # out of range: named, skipped
-    expert = fly_expert(ac, trims)
+    expert = expert_reference(ac, trims)
     pilot = ExpertPilot(NDIRateController(ac), SplitS())
     ev, _, _ = evaluate_pilot(pilot, ac, trims, expert=expert)
     assert isinstance(ev, Evaluation) and ev.n_success == 2

@@ -153,11 +153,11 @@ def test_samples_past_the_physical_range_are_never_targets(tmp_path: Path) -> No
     import pyarrow as pa
 
     from pilotclone.data.files import trajectory_table, write_table_atomic
-    from pilotclone.evaluate.closed_loop import fly_expert
+    from pilotclone.evaluate.closed_loop import expert_reference
     from pilotclone.sim.trajectory import Trajectory
 
     ac = F16()
-    tr = fly_expert(ac, ac.trim_batch([700.0, 750.0], [14000.0, 14000.0]))
+    tr = expert_reference(ac, ac.trim_batch([700.0, 750.0], [14000.0, 14000.0]))
     x = np.array(tr.states)
     x[0, 300:, 0] = 1e39  # beyond float32
     bad = Trajectory(

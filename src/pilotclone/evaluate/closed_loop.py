@@ -220,7 +220,7 @@ def trim_points(
     return [p for p in pts if p is not None], skipped
 
 
-def fly_expert(aircraft: Aircraft, trims: list[TrimPoint]) -> Trajectory:
+def expert_reference(aircraft: Aircraft, trims: list[TrimPoint]) -> Trajectory:
     """The guided NDI expert's Split-S from ``trims``: the reference every pilot is compared
     with."""
     return rollout(
@@ -242,7 +242,7 @@ def evaluate_pilot(
     from the same point (``expert``, flown here when not given). Returns the evaluation and
     both trajectories."""
     if expert is None:
-        expert = fly_expert(aircraft, trims)
+        expert = expert_reference(aircraft, trims)
     elif expert.batch_size != len(trims):
         raise ValueError(
             f"the expert reference has {expert.batch_size} runs, the trim points {len(trims)}"

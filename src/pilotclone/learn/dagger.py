@@ -64,7 +64,7 @@ from pilotclone.data.files import (
     write_table_atomic,
 )
 from pilotclone.errors import PilotcloneError, UnknownNameError
-from pilotclone.evaluate.closed_loop import evaluate_pilot, fly_expert, trim_points
+from pilotclone.evaluate.closed_loop import evaluate_pilot, expert_reference, trim_points
 from pilotclone.learn.bc import TrainingError, read_metrics, train
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
@@ -396,11 +396,11 @@ def run_dagger(
     ac = get_aircraft(aircraft, xcg=xcg)
     limits = ac.control_limits
     trims, _ = _grid_trims(ac, cfg.train_grid)
-    expert_flight = fly_expert(ac, trims)
+    expert_flight = expert_reference(ac, trims)
     eval_sets = {}
     for g in cfg.eval_grids:
         tg, sk = _grid_trims(ac, g)
-        eval_sets[g] = (tg, sk, fly_expert(ac, tg))
+        eval_sets[g] = (tg, sk, expert_reference(ac, tg))
     rounds_dir = out / "rounds"
     result = DaggerResult(out)
     result.rows.append(_evaluate_row(0, start, ac, eval_sets, out / "iter-0", None))
