@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pilotclone.aircraft.attitude import euler_to_dcm
 from pilotclone.aircraft.base import Array
 from pilotclone.errors import UnknownNameError
 
@@ -140,15 +141,7 @@ def attitude_dcm(phi: Array, theta: Array, psi: Array) -> Array:
     down) frame of heading ``psi``: ``R_z(psi) R_y(theta) R_x(phi)``; row i, column j is the
     component along level axis i of body axis j. Pass ``psi - psi0`` for the frame of heading
     ``psi0``. Continuous in the attitude for any Euler angles, wrapped or not."""
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
-    ss, cs = np.sin(psi), np.cos(psi)
-    rows = (
-        (ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss),
-        (ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs),
-        (-st, sf * ct, cf * ct),
-    )
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    return euler_to_dcm(phi, theta, psi)
 
 
 def scaler_ranges(name: str) -> tuple[Array, Array]:
