@@ -26,7 +26,7 @@ from pilotclone.control.identify import (
     load_or_identify,
 )
 from pilotclone.control.indi import INDIConfig, INDIRateController
-from pilotclone.data.expert_demos import ExpertDemosError, ExpertDemoSpec, generate_expert_demos
+from pilotclone.data.expert_demos import ExpertDemoSpec, generate_expert_demos
 from pilotclone.evaluate.closed_loop import evaluate_pilot
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.sim.expert import ExpertPilot
@@ -253,8 +253,12 @@ def test_cli_evaluate_and_demos_fly_the_indi_expert(
     assert manifest["spec"]["expert"] == "indi" and manifest["runs"][0]["expert"] == "indi"
     r = runner.invoke(app, ["evaluate", "--expert", "pid", *args])
     assert r.exit_code == 2 and "unknown expert 'pid'; valid: ndi, indi" in r.output
-    with pytest.raises(ExpertDemosError, match="one process"):
-        generate_expert_demos(ExpertDemoSpec((750.0,), (15000.0,)), workers=2)
+    # the INDI expert goes through the one demonstrations path: 2 worker processes fly the
+    # same rows as one process (its table identified once and handed to the workers)
+    two = ExpertDemoSpec((700.0, 800.0), (14000.0, 16000.0))
+    one = generate_expert_demos(two, workers=1, cache_dir=tmp_path / "cache")
+    par = generate_expert_demos(two, workers=2, cache_dir=tmp_path / "cache")
+    assert par.table.equals(one.table) and [r["expert"] for r in par.runs] == ["indi"] * 2
 
 
 # --- JSBSim ----------------------------------------------------------------------------

@@ -53,6 +53,7 @@ from pilotclone.errors import PilotcloneError, TrimError, UnknownNameError
 from pilotclone.sim.rollout import N_SAMPLES, SAMPLE_DT_S, SUBSTEPS
 
 if TYPE_CHECKING:
+    from pilotclone.control.identify import EffectivenessSchedule
     from pilotclone.executors import Executor
     from pilotclone.sim.trajectory import Trajectory
 
@@ -78,8 +79,13 @@ class DemoSpec:
     sample_dt_s: float = SAMPLE_DT_S
     substeps: int = SUBSTEPS
     grid: str = "custom"
+    #: who flies: ``ndi`` (model-based) or ``indi`` (pilotclone.data.expert_demos.EXPERTS)
+    expert: str = "ndi"
 
     def __post_init__(self) -> None:
+        from pilotclone.data.expert_demos import check_expert
+
+        object.__setattr__(self, "expert", check_expert(self.expert))
         if self.maneuver not in MANEUVERS:
             raise UnknownNameError("maneuver", self.maneuver, MANEUVERS)
         if self.mode not in MODES:
@@ -104,10 +110,13 @@ class DemoResult:
         return float(np.mean([r["success"] for r in self.runs])) if self.runs else 0.0
 
 
-def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[dict], list[dict]]:
-    """Trim and fly the points ``idx`` of ``spec`` in one batch (a worker's task)."""
+def _fly_chunk(
+    spec: DemoSpec, schedule: EffectivenessSchedule | None, idx: list[int]
+) -> tuple[pa.Table | None, list[dict], list[dict]]:
+    """Trim and fly the points ``idx`` of ``spec`` in one batch (a worker's task); an INDI
+    expert uses the effectiveness table ``schedule`` identified once by the caller."""
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.control import NDIRateController
+    from pilotclone.data.expert_demos import expert_controller
     from pilotclone.maneuvers import SplitS
     from pilotclone.maneuvers.replay import RateProfile, Replay
     from pilotclone.sim.expert import ExpertPilot
@@ -135,7 +144,8 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
             else RateProfile.default_split_s()
         )
         man = Replay(prof)
-    pilot = ExpertPilot(NDIRateController(ac), man)
+    ctl = expert_controller(ac, spec.expert, sample_dt_s=spec.sample_dt_s, schedule=schedule)
+    pilot = ExpertPilot(ctl, man)
     traj = rollout(
         ac,
         pilot,
@@ -146,6 +156,8 @@ def _fly_chunk(spec: DemoSpec, idx: list[int]) -> tuple[pa.Table | None, list[di
         maneuver=spec.maneuver,
     )
     table, runs = demo_table(traj, kept)
+    for r in runs:
+        r["expert"] = spec.expert
     return table, runs, skipped
 
 
@@ -194,20 +206,28 @@ def generate_demos(
     strict: bool = False,
     progress: Callable[[int, int], None] | None = None,
     executor: Executor | None = None,
+    cache_dir: str | Path | None = None,
 ) -> DemoResult:
-    """Fly the expert over ``spec``'s points; ``workers`` > 1 splits them over processes, or
+    """Fly ``spec``'s expert over its points; ``workers`` > 1 splits them over processes, or
     ``executor`` (:mod:`pilotclone.executors`: a local pool, a Ray cluster) runs one chunk
     of points per worker (``workers`` is then not used). The data do not depend on either.
+    The INDI expert's table is identified (or read from ``cache_dir``'s cache) once, here.
 
     A point outside the model's range or that cannot be trimmed is reported by name in
     ``skipped``; with ``strict`` it raises :class:`TrimError` instead.
     """
     from pilotclone.executors import LocalExecutor, WorkerDiedError, split_chunks
 
+    schedule = None
+    if spec.expert == "indi":
+        from pilotclone.aircraft import get_aircraft
+        from pilotclone.control.identify import load_or_identify
+
+        schedule = load_or_identify(get_aircraft(spec.aircraft, xcg=spec.xcg), cache_dir=cache_dir)
     ex = executor if executor is not None else LocalExecutor(max(1, workers))
     try:
         chunks = split_chunks(len(spec.speeds_fps), ex.parallelism)
-        results = ex.map_chunks(_fly_chunk, chunks, shared=(spec,), progress=progress)
+        results = ex.map_chunks(_fly_chunk, chunks, shared=(spec, schedule), progress=progress)
     except WorkerDiedError as e:
         where = f"{ex.parallelism} workers" if ex.name == "local" else f"the {ex.name} executor"
         raise DemosWorkerError(
@@ -409,9 +429,10 @@ def check_demos_folder(out: str | Path, spec: DemoSpec, *, force: bool = False) 
         return
     old = _existing_spec(out)
     new = _plain(spec.__dict__)
-    if old is None or _plain(old) == new:
+    if old is not None:
+        old = {"expert": "ndi", **_plain(old)}  # written before DemoSpec named its expert
+    if old is None or old == new:
         return
-    old = _plain(old)
     diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
     raise DemosFolderError(
         f"{Path(out) / 'demos'}: holds the demonstrations of another request "

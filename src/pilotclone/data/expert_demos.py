@@ -5,11 +5,11 @@
 Both fly the same guidance (:class:`~pilotclone.maneuvers.SplitS`, or a replayed profile)
 through :class:`~pilotclone.sim.expert.ExpertPilot`, on the same sampling, and their runs are
 judged and written alike (:func:`~pilotclone.data.demos.demo_table`,
-:func:`~pilotclone.data.demos.write_demos`). An INDI request is an :class:`ExpertDemoSpec`:
-a :class:`~pilotclone.data.demos.DemoSpec` that also names the expert, so the manifest and the
-data file's metadata record who flew (an NDI request stays a plain ``DemoSpec``, its files as
-before). The INDI expert's control-effectiveness table is identified on the aircraft, or read
-from the cache (:func:`pilotclone.control.identify.load_or_identify`; docs/indi.md).
+:func:`~pilotclone.data.demos.write_demos`), through the one path
+:func:`~pilotclone.data.demos.generate_demos` (worker processes and executors included). The
+request's ``DemoSpec.expert`` names the expert, so the manifest and the data file's metadata
+record who flew. The INDI expert's control-effectiveness table is identified on the aircraft,
+or read from the cache (:func:`pilotclone.control.identify.load_or_identify`; docs/indi.md).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pilotclone.data.demos import DemoResult, DemoSpec, demo_table, generate_demos
-from pilotclone.errors import PilotcloneError, TrimError, UnknownNameError
+from pilotclone.data.demos import DemoResult, DemoSpec, generate_demos
+from pilotclone.errors import PilotcloneError, UnknownNameError
 from pilotclone.sim.rollout import SAMPLE_DT_S
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ EXPERTS: tuple[str, ...] = ("ndi", "indi")
 
 
 class ExpertDemosError(PilotcloneError, ValueError):
-    """An expert request that cannot be flown as asked (INDI on several worker processes)."""
+    """An expert request that cannot be flown as asked."""
 
 
 def check_expert(name: str) -> str:
@@ -68,27 +68,21 @@ def expert_controller(
 
 @dataclass(frozen=True)
 class ExpertDemoSpec(DemoSpec):
-    """A :class:`~pilotclone.data.demos.DemoSpec` flown by the expert ``expert``."""
+    """A :class:`~pilotclone.data.demos.DemoSpec` whose expert defaults to ``indi`` (kept for
+    callers written before ``DemoSpec`` had its ``expert`` field)."""
 
     expert: str = "indi"
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        object.__setattr__(self, "expert", check_expert(self.expert))
-
 
 def with_expert(spec: DemoSpec, expert: str) -> DemoSpec:
-    """``spec`` for ``expert``: unchanged for ``ndi``, an :class:`ExpertDemoSpec` otherwise."""
-    key = check_expert(expert)
-    if key == "ndi" and not isinstance(spec, ExpertDemoSpec):
-        return spec
+    """``spec`` (as a plain :class:`~pilotclone.data.demos.DemoSpec`) flown by ``expert``."""
     base = {f.name: getattr(spec, f.name) for f in fields(DemoSpec)}
-    return DemoSpec(**base) if key == "ndi" else ExpertDemoSpec(**base, expert=key)
+    return DemoSpec(**{**base, "expert": check_expert(expert)})
 
 
 def spec_expert(spec: DemoSpec) -> str:
-    """Who flies ``spec``: ``ndi`` for a plain :class:`~pilotclone.data.demos.DemoSpec`."""
-    return spec.expert if isinstance(spec, ExpertDemoSpec) else "ndi"
+    """Who flies ``spec`` (its ``expert`` field)."""
+    return spec.expert
 
 
 def generate_expert_demos(
@@ -99,59 +93,10 @@ def generate_expert_demos(
     progress: Callable[[int, int], None] | None = None,
     cache_dir: str | Path | None = None,
 ) -> DemoResult:
-    """Fly ``spec``'s expert over its points: :func:`~pilotclone.data.demos.generate_demos`
-    for the NDI expert; the INDI expert flies every point in one batch in this process
-    (``workers`` > 1 is refused), after identifying its table or reading it from the cache.
-    Points that cannot be trimmed are skipped (``strict``: a ``TrimError``), as there."""
-    expert = spec_expert(spec)
-    if expert == "ndi":
-        return generate_demos(spec, workers=workers, strict=strict, progress=progress)
-    if workers > 1:
-        raise ExpertDemosError(
-            f"the {expert.upper()} expert flies its demonstrations in one process (one "
-            f"batch); drop --workers {workers}"
-        )
-    from pilotclone.aircraft import get_aircraft
-    from pilotclone.maneuvers import SplitS
-    from pilotclone.maneuvers.replay import RateProfile, Replay
-    from pilotclone.sim.expert import ExpertPilot
-    from pilotclone.sim.rollout import rollout
-
-    ac = get_aircraft(spec.aircraft, xcg=spec.xcg)
-    controller = expert_controller(ac, expert, sample_dt_s=spec.sample_dt_s, cache_dir=cache_dir)
-    errors: list[tuple[int, str]] = []
-    pts = ac.trim_batch(list(spec.speeds_fps), list(spec.altitudes_ft), strict=False, errors=errors)
-    skipped = [
-        {
-            "index": i,
-            "speed_fps": spec.speeds_fps[i],
-            "altitude_ft": spec.altitudes_ft[i],
-            "error": m,
-        }
-        for i, m in errors
-    ]
-    if skipped and strict:
-        raise TrimError("; ".join(s["error"] for s in skipped))
-    kept = [i for i, tp in enumerate(pts) if tp is not None]
-    if not kept:
-        raise TrimError("no grid point could be trimmed: " + "; ".join(s["error"] for s in skipped))
-    if spec.mode == "guided":
-        maneuver: SplitS | Replay = SplitS()
-    else:
-        prof = RateProfile.from_csv(spec.rates_csv) if spec.rates_csv else None
-        maneuver = Replay(prof or RateProfile.default_split_s())
-    traj = rollout(
-        ac,
-        ExpertPilot(controller, maneuver),
-        [pts[i] for i in kept],  # type: ignore[misc]
-        n_samples=spec.n_samples,
-        sample_dt_s=spec.sample_dt_s,
-        substeps=spec.substeps,
-        maneuver=spec.maneuver,
+    """Fly ``spec``'s expert over its points: :func:`~pilotclone.data.demos.generate_demos`,
+    the one path for every expert (``workers`` processes; the INDI expert's table identified
+    once, or read from the cache in ``cache_dir``). Points that cannot be trimmed are skipped
+    (``strict``: a ``TrimError``), as there."""
+    return generate_demos(
+        spec, workers=workers, strict=strict, progress=progress, cache_dir=cache_dir
     )
-    table, runs = demo_table(traj, kept)
-    for r in runs:
-        r["expert"] = expert
-    if progress:
-        progress(1, 1)
-    return DemoResult(spec, table, runs, skipped)
