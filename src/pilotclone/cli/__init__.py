@@ -22,6 +22,7 @@ from pilotclone.cli import bench, checkpoint, dagger, demos, evaluate, export, s
 from pilotclone.cli import fly as fly_cli
 from pilotclone.cli import interop as interop_cli
 from pilotclone.cli import report as report_cli
+from pilotclone.cli import run as run_cli
 from pilotclone.cli import serve as serve_cli
 
 app = typer.Typer(
@@ -51,6 +52,7 @@ app.command()(fly_cli.fly)
 app.command("export-acmi")(interop_cli.export_acmi)
 app.command()(export.export)
 app.command()(report_cli.report)
+app.command()(run_cli.run)
 bench_app.command("sim")(bench.bench_sim)
 bench_app.command("demos")(bench.bench_demos)
 bench_app.command("executors")(bench.bench_executors)

@@ -1,0 +1,395 @@
+"""The stages of ``pilotclone run``: small objects, each a name, the configuration sections it
+reads, the stages whose outputs it reads, the paths it writes and the function that writes
+them.
+
+Every stage calls the library function behind the command that does the same alone, and
+writes the run folder exactly as that command does, so ``pilotclone report --run DIR``
+reads a ``pilotclone run`` folder like the ``make run`` chain's:
+
+==============  ======================================  =====================================
+stage           writes (in the run folder)              the command it replaces
+==============  ======================================  =====================================
+``demos``       ``demos/``, ``figures/``                ``demos --out RUN``, ``plot demos RUN``
+``train``       ``train/``                              ``train --data RUN --out RUN/train``
+``critical``    ``critical/``                           ``critical-error --out RUN/critical``
+``dagger``      ``dagger/``                             ``dagger --out RUN/dagger``
+``baselines``   ``baselines/<method>/``                 ``dagger --method dagger|dart``
+``evaluate``    ``evaluation/``                         ``evaluate --policy RUN/dagger --save``
+``robustness``  ``robustness/<pilot>-<dist>-seed<N>/``  ``evaluate --disturbance D --seed N``
+``report``      ``report.html``, ``report_figures/``    ``report --run RUN``
+==============  ======================================  =====================================
+
+Extension point (transfer, ``learn/transfer.py``): a stage is one :class:`Stage` entry in
+:data:`STAGES`, placed after the stages whose outputs it reads, with its settings a section
+of :class:`~pilotclone.pipeline.config.PipelineConfig`. A transfer stage would read
+``("aircraft", "transfer")``, take ``inputs=("demos", "dagger")`` and write ``transfer/``;
+adding ``"transfer"`` to the report's inputs makes the report follow it. The runner
+(:mod:`pilotclone.pipeline.runner`) needs no change: it stamps, skips and resumes any stage.
+
+A stage's ``run`` receives a :class:`StageContext`: the run folder, the configuration,
+``resume`` (True when an interrupted attempt of this stage, of the same configuration and
+inputs, left its outputs: a stage with ``resumable`` continues them; the runner clears the
+outputs of any other stage before it runs) and a :class:`Progress` to report to.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pilotclone.pipeline.config import PipelineConfig
+
+
+class Progress:
+    """What a stage reports while it runs; this base class shows nothing (the CLI's draws a
+    rich bar). ``update`` sets the stage's bar (``total`` None: no known end), ``message``
+    says what the stage is doing."""
+
+    def update(self, completed: float, total: float | None = None, what: str = "") -> None:
+        """The stage's progress: ``completed`` of ``total`` units (``what``: their name)."""
+
+    def message(self, text: str) -> None:
+        """A line about what the stage does now."""
+
+
+@dataclass
+class StageContext:
+    """What a stage's ``run`` gets."""
+
+    run: Path
+    config: PipelineConfig
+    resume: bool = False
+    progress: Progress = field(default_factory=Progress)
+
+    def path(self, rel: str) -> Path:
+        return self.run / rel
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage: see the module docstring.
+
+    ``outputs(cfg)`` are paths relative to the run folder (files or folders); the stage is
+    complete when ``run`` returned and the runner stamped them. ``enabled(cfg)`` False skips
+    the stage and removes what an earlier run of it left (e.g. no baselines asked for)."""
+
+    name: str
+    title: str
+    sections: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: Callable[[PipelineConfig], tuple[str, ...]]
+    run: Callable[[StageContext], None]
+    enabled: Callable[[PipelineConfig], bool] = lambda _cfg: True
+    #: the stage continues its own interrupted outputs (train, DAgger loops, robustness)
+    resumable: bool = False
+
+
+# --- the stages' functions -------------------------------------------------------------
+
+
+def run_demos(ctx: StageContext) -> None:
+    """``pilotclone demos --out RUN`` then ``pilotclone plot demos RUN``."""
+    from pilotclone.data.demos import check_demos_folder, write_demos
+    from pilotclone.data.expert_demos import generate_expert_demos, with_expert
+    from pilotclone.evaluate.plots import plot_demos
+    from pilotclone.evaluate.runs import expert_demo_spec
+    from pilotclone.pipeline.config import grid_points_of
+
+    c = ctx.config
+    points = grid_points_of(c.demos.grid, "demos.grid")
+    spec = expert_demo_spec(points, aircraft=c.aircraft.name, xcg=c.aircraft.xcg, mode=c.demos.mode)
+    spec = with_expert(spec, c.demos.expert)
+    check_demos_folder(ctx.run, spec)
+
+    def tick(done: int, total: int) -> None:
+        ctx.progress.update(done, total, "trim points")
+
+    res = generate_expert_demos(spec, workers=c.demos.workers, progress=tick)
+    for sk in res.skipped:
+        ctx.progress.message(f"skipped: {sk['error']}")
+    write_demos(res, ctx.run, refuse_other=True)
+    ok = sum(bool(r["success"]) for r in res.runs)
+    ctx.progress.message(f"expert succeeded in {ok}/{res.n_runs} runs")
+    ctx.progress.message("drawing the dataset's figures")
+    plot_demos(ctx.run / "demos" / "demos.parquet", ctx.run / "figures")
+
+
+def policy_config(ctx: StageContext) -> Any:
+    """The :class:`~pilotclone.policy.PolicyConfig` of ``[train]``."""
+    from pilotclone.policy import PolicyConfig
+
+    t = ctx.config.train
+    return PolicyConfig(
+        feature_set=t.features,
+        window=t.window,
+        hidden=t.hidden,
+        pred_layers=t.pred_layers,
+        max_epochs=t.max_epochs,
+        patience=t.patience,
+        batch_size=t.batch_size,
+        lr=t.lr,
+        seed=t.seed,
+        include_failed=t.include_failed,
+    )
+
+
+def run_train(ctx: StageContext) -> None:
+    """``pilotclone train --data RUN --out RUN/train`` (``--resume`` when it was started)."""
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.evaluate.plots import plot_training_curves
+    from pilotclone.learn.bc import read_metrics, train
+
+    out = ctx.path("train")
+    manifest = load_manifest(ctx.run)
+    cfg = policy_config(ctx)
+    limits = get_aircraft(manifest["spec"]["aircraft"]).control_limits
+    resume = ctx.resume and (out / "checkpoints" / "last.pt").is_file()
+    if resume:
+        ctx.progress.message("continuing the interrupted training from checkpoints/last.pt")
+
+    def tick(epoch: int, total: int, rec: dict) -> None:
+        ctx.progress.update(epoch, total, f"epochs (val {rec['val_loss']:.5f})")
+
+    res = train(ctx.run, out, cfg, limits, resume=resume, progress=tick)
+    plot_training_curves(read_metrics(out), out / "figures" / "mse_per_actuator.png")
+    ctx.progress.message(
+        f"{res.epochs} epochs; best epoch {res.best_epoch}, validation loss {res.best_val_loss:.5f}"
+    )
+
+
+def run_critical(ctx: StageContext) -> None:
+    """``pilotclone critical-error --out RUN/critical --speeds .. --altitudes ..``."""
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.evaluate.closed_loop import trim_points
+    from pilotclone.executors import get_executor
+    from pilotclone.learn.critical import search_critical_error
+    from pilotclone.pipeline.config import grid_points_of
+
+    c = ctx.config
+    pts = grid_points_of(c.critical.grid, "critical.grid")
+    ac = get_aircraft(c.aircraft.name, xcg=c.aircraft.xcg)
+    trims, _ = trim_points(ac, pts.speeds_fps, pts.altitudes_ft)
+    ctx.progress.update(0, None, f"bisecting over {len(trims)} trim points")
+    kw = dict(iterations=c.critical.iterations, max_error_dps=c.critical.max_error_dps,
+              grid_name=pts.name)  # fmt: skip
+    if c.critical.workers > 1:
+        with get_executor("local", workers=c.critical.workers) as ex:
+            ce = search_critical_error(ac, trims, executor=ex, **kw)  # type: ignore[arg-type]
+    else:
+        ce = search_critical_error(ac, trims, **kw)  # type: ignore[arg-type]
+    ce.write(ctx.path("critical"))
+    ctx.progress.message(f"critical limit {ce.limit_dps:.1f} deg/s")
+
+
+def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
+    """The :class:`~pilotclone.learn.dagger.DaggerConfig` of ``[dagger]`` (with ``method``
+    instead of its own for a baseline); the gate limit from the critical stage unless
+    ``dagger.limit_dps`` is given."""
+    from pilotclone.learn.critical import read_critical_error
+    from pilotclone.learn.dagger import DaggerConfig
+
+    c = ctx.config
+    d = c.dagger
+    limit = (
+        d.limit_dps
+        or read_critical_error(
+            ctx.path("critical"), aircraft=c.aircraft.name, maneuver="split-s"
+        ).limit_dps
+    )
+    return DaggerConfig(
+        method=method or d.method,
+        iterations=d.iterations,
+        limit_dps=limit,
+        margin=d.margin,
+        hand_back=d.hand_back,
+        reference=d.reference,
+        envelope_guard=d.envelope_guard,
+        recovery_limit_dps=d.recovery_limit_dps or None,
+        lead_in_s=d.lead_in_s,
+        beta0=d.beta0,
+        dart_noise=d.dart_noise,
+        max_epochs=d.epochs,
+        select=d.select,
+        warm_start=not d.from_scratch,
+        train_grid=d.train_grid,
+        eval_grids=tuple(d.eval_grids),
+        seed=d.seed,
+    )
+
+
+def _loop(ctx: StageContext, out: Path, cfg: Any, label: str, done: int, total: int) -> None:
+    """One DAgger loop into ``out`` (resumed when it was started), its iterations on the
+    stage's bar from ``done`` of ``total``."""
+    from pilotclone.learn.dagger import run_dagger
+
+    def say(text: str) -> None:
+        ctx.progress.message(f"{label}: {text}")
+        head = text.split(":", 1)[0].split()
+        if len(head) == 2 and head[0] == "iteration" and head[1].isdigit():
+            ctx.progress.update(done + int(head[1]) - 1, total, "iterations")
+
+    c = ctx.config
+    resume = ctx.resume and (out / "dagger.json").is_file()
+    ctx.progress.update(done, total, "iterations")
+    run_dagger(
+        ctx.path("train"),
+        ctx.run,
+        out,
+        cfg,
+        aircraft=c.aircraft.name,
+        xcg=c.aircraft.xcg,
+        resume=resume,
+        progress=say,
+    )
+    ctx.progress.update(done + cfg.iterations, total, "iterations")
+
+
+def run_dagger_stage(ctx: StageContext) -> None:
+    """``pilotclone dagger --policy RUN/train --demos RUN --critical RUN/critical --out
+    RUN/dagger`` (resumed when it was started)."""
+    cfg = dagger_config(ctx)
+    _loop(ctx, ctx.path("dagger"), cfg, cfg.method, 0, cfg.iterations)
+
+
+def run_baselines(ctx: StageContext) -> None:
+    """``pilotclone dagger --method M --out RUN/baselines/M`` for each baseline method."""
+    methods = ctx.config.baselines.methods
+    n = ctx.config.dagger.iterations
+    for i, m in enumerate(methods):
+        _loop(ctx, ctx.path(f"baselines/{m}"), dagger_config(ctx, m), m, i * n, len(methods) * n)
+
+
+def run_evaluate(ctx: StageContext) -> None:
+    """``pilotclone evaluate --policy RUN/dagger --save RUN/evaluation`` on ``evaluate.grids``."""
+    from pilotclone.evaluate.runs import evaluate_policy_grids
+    from pilotclone.evaluate.summary import format_policy_summary
+    from pilotclone.pipeline.config import grid_points_of
+    from pilotclone.policy.runtime import load_policy
+
+    c = ctx.config
+    policy = ctx.path("dagger")
+    sets = [grid_points_of(g, "evaluate.grids") for g in c.evaluate.grids]
+    ctx.progress.update(0, None, f"flying {sum(len(s.speeds_fps) for s in sets)} points")
+    report = evaluate_policy_grids(
+        load_policy(policy),
+        sets,
+        policy_path=policy,
+        aircraft=c.aircraft.name,
+        xcg=c.aircraft.xcg,
+        save=ctx.path("evaluation"),
+    )
+    for line in format_policy_summary(report).splitlines():
+        ctx.progress.message(line)
+
+
+def robustness_folder(pilot: str, disturbance: str, seed: int) -> str:
+    """``robustness/<pilot>-<disturbance>-seed<N>`` (a composed ``A,B`` as ``A+B``)."""
+    return f"robustness/{pilot}-{disturbance.replace(',', '+')}-seed{seed}"
+
+
+def robustness_cases(cfg: PipelineConfig) -> list[tuple[str, str, int]]:
+    """(pilot, disturbance, seed) of every robustness evaluation, in the order flown."""
+    r = cfg.robustness
+    return [(p, d, s) for p in r.pilots for d in r.disturbances for s in r.seeds]
+
+
+def run_robustness(ctx: StageContext) -> None:
+    """``pilotclone evaluate --policy RUN/<pilot> --grid G --disturbance D --seed N --save
+    RUN/robustness/...`` for each case; an interrupted stage keeps the cases whose
+    ``evaluation.json`` (written last) is there."""
+    from pilotclone.evaluate.runs import evaluate_policy_grids
+    from pilotclone.pipeline.config import grid_points_of
+    from pilotclone.policy.runtime import load_policy
+    from pilotclone.sim.disturbances import parse_disturbances
+
+    c = ctx.config
+    pts = grid_points_of(c.robustness.grid, "robustness.grid")
+    cases = robustness_cases(c)
+    for i, (pilot, dist, seed) in enumerate(cases):
+        ctx.progress.update(i, len(cases), "evaluations")
+        out = ctx.path(robustness_folder(pilot, dist, seed))
+        if ctx.resume and (out / "evaluation.json").is_file():
+            continue
+        policy = ctx.path(pilot)
+        report = evaluate_policy_grids(
+            load_policy(policy),
+            [pts],
+            policy_path=policy,
+            aircraft=c.aircraft.name,
+            xcg=c.aircraft.xcg,
+            save=out,
+            disturbance=parse_disturbances(dist, seed=seed),
+        )
+        g = next(iter(report["grids"].values()))
+        ctx.progress.message(
+            f"{pilot} in {dist} (seed {seed}): {g.get('n_success')}/{g.get('n_runs')} on {pts.name}"
+        )
+    ctx.progress.update(len(cases), len(cases), "evaluations")
+
+
+def run_report(ctx: StageContext) -> None:
+    """``pilotclone report --run RUN``."""
+    from pilotclone.report import build_report
+
+    ctx.progress.update(0, None, "reading the run, drawing figures")
+    res = build_report(ctx.run, strict=ctx.config.report.strict)
+    for p in res.problems:
+        ctx.progress.message(f"warning: {p}")
+    ctx.progress.message(f"report: {res.html} ({len(res.figures)} figures)")
+
+
+def _fixed(*paths: str) -> Callable[[PipelineConfig], tuple[str, ...]]:
+    return lambda _cfg: paths
+
+
+#: The stages, in the order they run. Extension point: see the module docstring.
+STAGES: list[Stage] = [
+    Stage("demos", "demonstrations", ("aircraft", "demos"), (), _fixed("demos", "figures"),
+          run_demos),
+    Stage("train", "behaviour cloning", ("train",), ("demos",), _fixed("train"), run_train,
+          resumable=True),
+    Stage("critical", "critical-error search", ("aircraft", "critical"), (),
+          _fixed("critical"), run_critical),
+    Stage("dagger", "DAgger loop", ("aircraft", "dagger"), ("demos", "train", "critical"),
+          _fixed("dagger"), run_dagger_stage, resumable=True),
+    Stage("baselines", "baseline loops", ("aircraft", "dagger", "baselines"),
+          ("demos", "train", "critical"),
+          _fixed("baselines"), run_baselines,
+          enabled=lambda cfg: bool(cfg.baselines.methods), resumable=True),
+    # extension point: the transfer stage goes here (it reads demos and the final policy)
+    Stage("evaluate", "evaluation", ("aircraft", "evaluate"), ("dagger",),
+          _fixed("evaluation"), run_evaluate),
+    Stage("robustness", "robustness evaluation", ("aircraft", "robustness"),
+          ("train", "dagger"),
+          _fixed("robustness"), run_robustness,
+          enabled=lambda cfg: bool(robustness_cases(cfg)), resumable=True),
+    Stage("report", "report", ("report",),
+          ("demos", "train", "critical", "dagger", "baselines", "evaluate", "robustness"),
+          _fixed("report.html", "report_figures"), run_report),
+]  # fmt: skip
+
+
+def stage_names() -> list[str]:
+    return [s.name for s in STAGES]
+
+
+def with_stage(stage: Stage, *, after: str) -> list[Stage]:
+    """:data:`STAGES` with ``stage`` inserted after the stage named ``after`` (for a stage
+    defined outside this module, e.g. in a test or a plug-in)."""
+    names = stage_names()
+    i = names.index(after)
+    return [*STAGES[: i + 1], stage, *STAGES[i + 1 :]]
+
+
+__all__ = [
+    "STAGES",
+    "Progress",
+    "Stage",
+    "StageContext",
+    "stage_names",
+    "with_stage",
+]
