@@ -5,14 +5,18 @@ See the package docstring (:mod:`pilotclone.executors`) and docs/executors.md.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
 import multiprocessing
 import os
+import pickle
+import signal
+import traceback
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import connection as mp_connection
+from multiprocessing.connection import Connection
 from types import TracebackType
 from typing import Any, TypeVar
 
@@ -32,6 +36,8 @@ RAY_INSTALL_HINT = "pip install pilotclone[ray]"
 R = TypeVar("R")
 #: A progress callback: ``progress(chunks_done, chunks_total)``.
 Progress = Callable[[int, int], None]
+#: Seconds to wait for a local worker process to exit (after a stop request, or a kill).
+_REAP_S = 5.0
 
 
 class ExecutorError(PilotcloneError, RuntimeError):
@@ -133,10 +139,125 @@ class Executor:
         self.close()
 
 
+class _RemoteTraceback(Exception):
+    """The traceback of an exception raised in a worker process (its ``__cause__``)."""
+
+    def __init__(self, tb: str) -> None:
+        super().__init__(tb)
+        self.tb = tb
+
+    def __str__(self) -> str:
+        return f'\n"""\n{self.tb}"""'
+
+
+def _worker_main(conn: Connection) -> None:
+    """A local worker process: one compiled-kernel thread, then ``(k, fn, shared, chunk)``
+    tasks from ``conn`` until an empty message (or the parent's end closing); each answered
+    with ``(k, True, result)`` or ``(k, False, (exception, traceback text))``."""
+    _one_kernel_thread()
+    while True:
+        try:
+            msg = conn.recv_bytes()
+        except (EOFError, OSError, KeyboardInterrupt):
+            return
+        if not msg:
+            return
+        k = -1
+        try:
+            k, head, chunk = pickle.loads(msg)
+            fn, shared = pickle.loads(head)
+            reply = pickle.dumps((k, True, fn(*shared, chunk)))
+        except KeyboardInterrupt:
+            return
+        except BaseException as e:  # the caller gets it, as the pool gave it before
+            tb = traceback.format_exc()
+            try:
+                reply = pickle.dumps((k, False, (e, tb)))
+            except Exception:  # an exception that cannot be pickled: its text
+                err = ExecutorError(f"{type(e).__name__}: {e} (not picklable, raised in a worker)")
+                reply = pickle.dumps((k, False, (err, tb)))
+        try:
+            conn.send_bytes(reply)
+        except (OSError, KeyboardInterrupt):
+            return
+
+
+def _signal_name(exitcode: int | None) -> str:
+    """How a process ended, in words: ``killed by SIGKILL``, ``exited with code 1``."""
+    if exitcode is None:
+        return "stopped answering (still running)"
+    if exitcode < 0:
+        try:
+            return f"was killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"was killed by signal {-exitcode}"
+    return f"exited with code {exitcode}"
+
+
+def _short(obj: Any, n: int = 60) -> str:
+    text = repr(obj)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+class _Worker:
+    """One spawned worker process and the parent's end of its pipe."""
+
+    def __init__(self, ctx: Any, number: int) -> None:
+        self.number = number
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(
+            target=_worker_main, args=(child,), name=f"pilotclone-worker-{number}", daemon=True
+        )
+        self.process.start()
+        child.close()  # the worker holds the only other end: its death reads as EOF here
+        self.chunk: int | None = None
+        self.served = 0  # results it returned
+
+    def died(self, workers: int, n_chunks: int, chunks: Sequence[Any]) -> WorkerDiedError:
+        """The error for this worker's death (it is reaped first, for its exit code)."""
+        self.process.join(_REAP_S)
+        how = _signal_name(self.process.exitcode)
+        oom = " (killed, or out of memory)" if (self.process.exitcode or 0) < 0 else ""
+        if self.chunk is None:
+            doing = "while it waited for a chunk"
+        else:
+            doing = (
+                f"while running chunk {self.chunk + 1} of {n_chunks} ({_short(chunks[self.chunk])})"
+            )
+        if self.served == 0:
+            doing += ", before it had returned any result (perhaps while its interpreter started)"
+        return WorkerDiedError(
+            f"a worker process died{oom}: local worker {self.number} of {workers} "
+            f"(pid {self.process.pid}) {how} {doing}; the other workers were stopped and "
+            "no result of this stage was kept"
+        )
+
+    def stop(self, *, kill: bool) -> None:
+        """Ask the worker to exit (or kill it), and reap it."""
+        if kill:
+            self.process.kill()
+        else:
+            with contextlib.suppress(OSError):
+                self.conn.send_bytes(b"")
+        self.process.join(_REAP_S)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(_REAP_S)
+        self.conn.close()
+
+
 class LocalExecutor(Executor):
     """This machine: in this process (``workers=1``), or on ``workers`` spawned processes,
-    each with one compiled-kernel thread. The pool starts at the first :meth:`map_chunks`
-    and lives until :meth:`close`."""
+    each with one compiled-kernel thread. The processes start at the first
+    :meth:`map_chunks` and live until :meth:`close`.
+
+    The pool is pilotclone's own, not :class:`concurrent.futures.ProcessPoolExecutor`: each
+    worker has a pipe of its own (no lock shared between workers), and the parent waits on
+    every worker's pipe and process sentinel at once, so a worker that dies at any moment
+    (killed while its interpreter starts, mid-chunk, or idle) is seen at once and reported
+    as a :class:`WorkerDiedError` naming the worker, its chunk and the signal; the other
+    workers are stopped. (ProcessPoolExecutor could wait forever for a worker killed before
+    it joined the pool, seen once in the reliability suite.)"""
 
     name = "local"
 
@@ -144,19 +265,22 @@ class LocalExecutor(Executor):
         if not isinstance(workers, int | np.integer) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.workers = int(workers)
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: list[_Worker] = []
 
     @property
     def parallelism(self) -> int:
         return self.workers
 
-    def _get_pool(self) -> ProcessPoolExecutor:
-        if self._pool is None:
+    def _get_pool(self) -> list[_Worker]:
+        if not self._pool:
             # spawn, not fork: the compiled kernels' OpenMP runtime is not fork-safe
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=ctx, initializer=_one_kernel_thread
-            )
+            try:
+                for i in range(self.workers):
+                    self._pool.append(_Worker(ctx, i + 1))
+            except BaseException:
+                self._abort()
+                raise
         return self._pool
 
     def map_chunks(
@@ -168,36 +292,85 @@ class LocalExecutor(Executor):
         progress: Progress | None = None,
     ) -> list[R]:
         _check_chunk_fn(fn)
-        results: list[R] = []
         if self.workers == 1:
+            results: list[R] = []
             for k, c in enumerate(chunks):
                 results.append(fn(*shared, c))
                 if progress:
                     progress(k + 1, len(chunks))
             return results
+        head = pickle.dumps((fn, shared))
         pool = self._get_pool()
-        futs = [pool.submit(fn, *shared, c) for c in chunks]
         try:
-            for k, f in enumerate(futs):
-                try:
-                    results.append(f.result())
-                except BrokenProcessPool:
-                    self.close()
-                    raise WorkerDiedError(
-                        f"a worker process died (killed, or out of memory) while running "
-                        f"{len(chunks)} chunks on {self.workers} local workers"
-                    ) from None
-                if progress:
-                    progress(k + 1, len(chunks))
-        finally:
-            for f in futs:
-                f.cancel()
-        return results
+            return self._run(pool, head, chunks, progress)
+        except BaseException:
+            self._abort()  # a worker died, a chunk failed or we were interrupted
+            raise
+
+    def _run(
+        self,
+        pool: list[_Worker],
+        head: bytes,
+        chunks: Sequence[Any],
+        progress: Progress | None,
+    ) -> list[R]:
+        n = len(chunks)
+        todo = list(range(n))[::-1]  # popped from the end: chunk 0 first
+        done: dict[int, Any] = {}
+        errors: dict[int, BaseException] = {}
+        for w in pool:
+            w.chunk = None
+            if not w.process.is_alive():
+                raise w.died(self.workers, n, chunks)
+        while len(done) < n:
+            if errors:  # the first error in chunk order, once every chunk before it is done
+                first = min(errors)
+                if all(j in done for j in range(first)):
+                    raise errors[first]
+            for w in pool:
+                if w.chunk is None and todo and not errors:
+                    k = todo.pop()
+                    w.chunk = k
+                    try:
+                        w.conn.send_bytes(pickle.dumps((k, head, chunks[k])))
+                    except OSError:  # its end is closed: it died
+                        raise w.died(self.workers, n, chunks) from None
+            busy = [w for w in pool if w.chunk is not None]
+            if not busy:  # errors left, nothing running: raise the first
+                raise errors[min(errors)]
+            waits = [w.conn for w in busy] + [w.process.sentinel for w in pool]
+            ready = set(mp_connection.wait(waits))
+            for w in pool:
+                if w.chunk is not None and w.conn in ready:
+                    try:
+                        k, ok, payload = pickle.loads(w.conn.recv_bytes())
+                    except (EOFError, OSError):
+                        raise w.died(self.workers, n, chunks) from None
+                    w.chunk = None
+                    w.served += 1
+                    if ok:
+                        done[k] = payload
+                        if progress:
+                            progress(len(done), n)
+                    else:
+                        exc, tb = payload
+                        exc.__cause__ = _RemoteTraceback(tb)
+                        errors[k] = exc
+            for w in pool:
+                if w.process.sentinel in ready:  # gone, with or without a chunk
+                    raise w.died(self.workers, n, chunks)
+        return [done[k] for k in range(n)]
+
+    def _abort(self) -> None:
+        """Kill every worker (after a death, an error or an interrupt)."""
+        pool, self._pool = self._pool, []
+        for w in pool:
+            w.stop(kill=True)
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        pool, self._pool = self._pool, []
+        for w in pool:
+            w.stop(kill=False)
 
 
 def import_ray() -> Any:
