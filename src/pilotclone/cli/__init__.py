@@ -24,6 +24,7 @@ from pilotclone.cli import interop as interop_cli
 from pilotclone.cli import report as report_cli
 from pilotclone.cli import run as run_cli
 from pilotclone.cli import serve as serve_cli
+from pilotclone.cli import transfer as transfer_cli
 
 app = typer.Typer(
     help="pilotclone: learn an expert pilot from demonstrations and fly it in closed loop.",
@@ -62,6 +63,9 @@ bench_app.command("server")(bench.bench_server)
 bench_app.command("envs")(bench.bench_envs)
 bench_app.command("realtime")(bench.bench_realtime)
 bench_app.command("jsbsim")(bench.bench_jsbsim)
+bench_app.command("transfer")(bench.bench_transfer)
+app.command()(transfer_cli.transfer)
+app.command("compare-models")(transfer_cli.compare_models)
 
 
 def main() -> None:  # pragma: no cover

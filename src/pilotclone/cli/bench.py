@@ -139,3 +139,17 @@ def bench_jsbsim(
 
     r = run_jsbsim_benchmark(aircraft, jsbsim_steps=steps, clock=clock)
     typer.echo(strictjson.dumps(r.as_dict(), indent=2) if as_json else format_jsbsim_benchmark(r))
+
+
+@user_errors()
+def bench_transfer(
+    policy: Annotated[Path, typer.Option(help="Source policy (checkpoint or training run).")],
+    target: Annotated[str, typer.Option(help="Target aircraft.")] = "jsbsim:f16:surface",
+    demos: Annotated[int, typer.Option(help="Target demonstrations.")] = 4,
+    as_json: AsJson = False,
+) -> None:
+    """Seconds of transfer fine-tuning: transfer, full fine-tuning and from scratch per epoch."""
+    from pilotclone.bench.transfer import format_transfer_benchmark, run_transfer_benchmark
+
+    r = run_transfer_benchmark(policy, target=target, demos=demos)
+    typer.echo(strictjson.dumps(r.as_dict(), indent=2) if as_json else format_transfer_benchmark(r))

@@ -284,9 +284,11 @@ def fly_round(
     trims: list[TrimPoint],
     iteration: int,
     expert_flight: Trajectory,
+    controller: Any = None,
 ) -> tuple[Trajectory, dict[str, Any]]:
-    """Fly one round of ``method``; the trajectory and what the gate/mixture did."""
-    expert = ExpertPilot(NDIRateController(ac), SplitS())
+    """Fly one round of ``method``; the trajectory and what the gate/mixture did. The expert
+    flies ``controller`` (a rate controller; default the NDI expert on ``ac``)."""
+    expert = ExpertPilot(controller or NDIRateController(ac), SplitS())
     seed = cfg.seed * 1000 + iteration
     info: dict[str, Any] = {}
     if method == "limit":

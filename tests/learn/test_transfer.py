@@ -1,0 +1,182 @@
+"""Transfer of a learned pilot to another aircraft (pilotclone.learn.transfer), the flight
+context check (pilotclone.policy.context) and the cross-model table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from pilotclone.aircraft import F16
+from pilotclone.cli import app
+from pilotclone.data.features import feature_names, scaler_ranges
+from pilotclone.data.windows import MinMaxScaler, load_runs
+from pilotclone.evaluate.compare_models import compare_models, format_table
+from pilotclone.learn.transfer import (
+    OPEN_WITHOUT_GRADIENT,
+    TransferConfig,
+    TransferError,
+    check_controls,
+    fine_tune,
+    parse_points,
+    run_transfer,
+    spread_points,
+)
+from pilotclone.policy import PolicyConfig
+from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint, save_checkpoint
+from pilotclone.policy.context import FlightContextError, check_flight_context, flight_context
+from pilotclone.policy.model import CompositeLSTMAutoencoder
+
+NET = PolicyConfig(feature_set="dcm20", window=10, hidden=8, pred_hidden=8, seed=3)
+
+
+@pytest.fixture(scope="module")
+def source(small_demos: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained small network with a scaler fitted on the native F-16's demonstrations:
+    what a transfer starts from (its weights need not fly; the tests check what changes)."""
+    runs = load_runs(small_demos, NET.feature_set, F16().control_limits)
+    torch.manual_seed(NET.seed)
+    model = CompositeLSTMAutoencoder(runs.features.shape[-1], NET)
+    scaler = MinMaxScaler.fit(runs.features[runs.mask], fixed=scaler_ranges(NET.feature_set))
+    ck = PolicyCheckpoint(
+        NET,
+        feature_names(NET.feature_set),
+        scaler,
+        {k: v.clone() for k, v in model.state_dict().items()},
+        context=flight_context(F16(), expert="ndi"),
+    )
+    return save_checkpoint(ck, tmp_path_factory.mktemp("source") / "best.pt")
+
+
+def test_transfer_changes_only_the_open_tensors(source: Path, small_demos: Path) -> None:
+    src = load_checkpoint(source)
+    runs = load_runs(small_demos, NET.feature_set, F16().control_limits)
+    res = fine_tune(src, runs, mode="transfer", lr=1e-3, epochs=2)
+    after = res.checkpoint.state_dict
+    open_ = {"predictor.1.weight_ih", "predictor.1.weight_hh", "predictor.1.bias_ih",
+             "predictor.1.bias_hh", "head.weight", "head.bias"}  # fmt: skip
+    assert set(res.trainable) == open_
+    for k, before in src.state_dict.items():
+        same = torch.equal(before, after[k])
+        if k in open_ and not k.endswith(OPEN_WITHOUT_GRADIENT):
+            assert not same, f"{k} is open and did not change"
+        else:
+            # frozen, or the one-step cell's recurrent weights (they multiply h = 0)
+            assert same, f"{k} changed"
+    # the fast path (frozen output computed once) flies as the whole network does
+    model = res.checkpoint.build()
+    full = fine_tune(src, runs, mode="full", lr=1e-3, epochs=1)
+    assert set(full.trainable) == set(src.state_dict)
+    assert not torch.equal(full.checkpoint.state_dict["encoder.weight_ih_l0"],
+                           src.state_dict["encoder.weight_ih_l0"])  # fmt: skip
+    x = torch.rand(5, NET.window, runs.features.shape[-1])
+    from pilotclone.learn.transfer import _open_head, _prefix_outputs  # noqa: F401
+
+    with torch.no_grad():
+        z = model.predictor[0](model.encode(x))[0]
+        assert torch.allclose(_open_head(model, z), model.act(x), atol=1e-6)
+
+
+def test_a_target_with_other_controls_is_refused(source: Path) -> None:
+    class ThreeControls(F16):
+        control_names = ("throttle", "elevator", "aileron")
+
+    with pytest.raises(TransferError, match=r"policy commands 4 controls .* has 3 \(throttle, "):
+        check_controls(load_checkpoint(source), ThreeControls())
+
+
+def test_context_check_refuses_a_mismatch_unless_told(source: Path) -> None:
+    ck = load_checkpoint(source)
+    assert check_flight_context(ck, flight_context(F16(), expert="ndi")) == []
+    other = {**flight_context(F16(), expert="ndi"), "aircraft": "jsbsim:f16:surface",
+             "expert": "indi"}  # fmt: skip
+    with pytest.raises(FlightContextError, match="aircraft: 'f16' -> 'jsbsim:f16:surface'"):
+        check_flight_context(ck, other)
+    diff = check_flight_context(ck, other, allow_mismatch=True)
+    assert diff == ["aircraft: 'f16' -> 'jsbsim:f16:surface'", "expert: 'ndi' -> 'indi'"]
+    # a checkpoint written before contexts: its aircraft is all that is compared
+    old = PolicyCheckpoint(ck.config, ck.features, ck.scaler, ck.state_dict)
+    assert check_flight_context(old, {**other, "aircraft": "f16"}) == []
+
+
+def test_points_spread_and_parse() -> None:
+    assert spread_points(1) == [(750.0, 15000.0)]
+    assert spread_points(4) == [(675.0, 12500.0), (675.0, 17500.0), (825.0, 17500.0),
+                                (825.0, 12500.0)]  # fmt: skip
+    assert parse_points("675@12500, 825@17500") == ((675.0, 12500.0), (825.0, 17500.0))
+    with pytest.raises(TransferError, match=r"'700-12000' is not SPEED@ALTITUDE"):
+        parse_points("700-12000")
+    with pytest.raises(Exception, match="unknown variant 'z'"):
+        TransferConfig(variants=("a", "z"))
+
+
+def test_tiny_transfer_end_to_end(source: Path, tmp_path: Path) -> None:
+    """1 demonstration, 1 epoch, native F-16 as the target (NDI expert), 2 evaluation points."""
+    out = tmp_path / "tr"
+    cfg = TransferConfig(target="f16", n_demos=1, epochs=1, full_epochs=1, scratch_epochs=1,
+                         eval_grids=("thesis56",), eval_every=28,
+                         variants=("a", "b", "c", "d", "e"))  # fmt: skip
+    res = run_transfer(source, out, cfg)
+    rows = {r["variant"]: r for r in res.rows}
+    assert set(rows) == {"a", "b", "c", "d", "e"}
+    assert rows["a"]["target_samples"] == 705 and rows["c"]["target_samples"] == 0
+    # e: the untrained pilot through the gate hands over to the expert, whose labels count
+    labels = rows["e"]["expert_labels"]
+    assert labels > 0 and rows["e"]["target_samples"] == 705 + labels
+    assert (out / "variant-e" / "rounds" / "round-000.json").is_file()
+    assert all(r["thesis56_runs"] == 2 and r["thesis56_expert_success"] == 2 for r in res.rows)
+    ck = load_checkpoint(out)  # OUT/checkpoints/best.pt: variant a
+    assert ck.context["aircraft"] == "f16" and ck.context["expert"] == "ndi"
+    assert ck.training["variant"] == "a" and ck.config.lr == 1e-5
+    table = json.loads((out / "comparison.json").read_text())
+    assert [r["variant"] for r in table["rows"]] == ["a", "b", "c", "d", "e"]
+    assert "| a | transfer" in (out / "comparison.md").read_text()
+    with pytest.raises(TransferError, match="exists and is not empty"):
+        run_transfer(source, out, cfg)
+
+
+def test_compare_models_reproduces_the_textbook_trim() -> None:
+    # Stevens & Lewis Table 3.6-3, xcg 0.35, 502 ft/s at sea level: alpha 0.03691 rad,
+    # throttle 0.1385, elevator -0.7588 deg
+    t = compare_models(["f16"], [502.0], [0.0])
+    (row,) = t["aircraft"]["f16"]["rows"]
+    assert np.radians(row["trim_alpha_deg"]) == pytest.approx(0.03691, abs=5e-6)
+    assert row["trim_throttle"] == pytest.approx(0.1385, abs=6e-5)
+    assert row["trim_elevator"] == pytest.approx(-0.7588, abs=6e-5)
+    assert t["aircraft"]["f16"]["expert"] == "ndi"
+    assert "| 502 | 0 | 2.11 | 0.139 | -0.76 |" in format_table(t)
+
+
+@pytest.mark.jsbsim
+def test_compare_models_cli_on_jsbsim() -> None:
+    pytest.importorskip("jsbsim")
+    r = CliRunner().invoke(app, ["compare-models", "--aircraft", "f16,jsbsim:f16:surface",
+                                 "--speeds", "750", "--altitudes", "15000", "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    t = json.loads(r.output)
+    nat, jsb = (t["aircraft"][n]["rows"][0] for n in ("f16", "jsbsim:f16:surface"))
+    assert t["aircraft"]["jsbsim:f16:surface"]["expert"] == "indi"
+    for row in (nat, jsb):
+        assert row["split_s_success"]
+        assert 0.5 < row["trim_alpha_deg"] < 6.0 and 0.0 < row["trim_throttle"] < 1.0
+        assert 1000.0 < row["altitude_loss_ft"] < 10000.0 and 3.0 < row["duration_s"] < 20.0
+    assert np.sign(nat["trim_elevator"]) == np.sign(jsb["trim_elevator"])
+
+
+@pytest.mark.jsbsim
+def test_tiny_transfer_to_jsbsim_f16(source: Path, tmp_path: Path) -> None:
+    pytest.importorskip("jsbsim")
+    r = CliRunner().invoke(app, ["transfer", "--policy", str(source), "--out", str(tmp_path / "t"),
+                                 "--demos", "1", "--epochs", "1", "--full-epochs", "1",
+                                 "--scratch-epochs", "1", "--variants", "a,c", "--grids",
+                                 "thesis56", "--every", "28", "--no-figures"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    ck = load_checkpoint(tmp_path / "t")
+    assert ck.context["aircraft"] == "jsbsim:f16:surface" and ck.context["expert"] == "indi"
+    r = CliRunner().invoke(app, ["transfer", "--policy", str(source), "--out", str(tmp_path / "u"),
+                                 "--target", "jsbsim:f16", "--variants", "q"])  # fmt: skip
+    assert r.exit_code != 0 and "unknown variant 'q'" in r.output
