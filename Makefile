@@ -1,7 +1,7 @@
 # pilotclone: `make run` (set up + main job) and `make test` (set up + tests); each creates .venv.
 PYTHON ?= python3
 FEATURES ?= dcm20
-DAGGER_OPTS ?=
+RUN_OPTS ?=
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
@@ -16,19 +16,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # demonstrations -> behaviour cloning -> critical error -> 3 Limit-DAgger iterations -> evaluation
-# -> report (runs/default/report.html)
+# -> robustness -> report (runs/default/report.html); up-to-date stages are skipped, an
+# interrupted one continues (docs/pipeline.md). RUN_OPTS: more options, e.g. "--set KEY=VALUE".
 run: $(STAMP)
-	$(BIN)/pilotclone demos --out runs/default --grid thesis56
-	$(BIN)/pilotclone plot demos runs/default
-	rm -rf runs/default/train runs/default/critical runs/default/dagger runs/default/evaluation \
-		runs/default/report.html runs/default/report_figures
-	$(BIN)/pilotclone train --data runs/default --out runs/default/train --features $(FEATURES)
-	$(BIN)/pilotclone critical-error --out runs/default/critical \
-		--speeds 600,750,900 --altitudes 10000,15000,20000
-	$(BIN)/pilotclone dagger --policy runs/default/train --demos runs/default \
-		--critical runs/default/critical --out runs/default/dagger --iterations 3 $(DAGGER_OPTS)
-	$(BIN)/pilotclone evaluate --policy runs/default/dagger --save runs/default/evaluation
-	$(BIN)/pilotclone report --run runs/default
+	$(BIN)/pilotclone run --profile quick --out runs/default --resume \
+		--set train.features=$(FEATURES) $(RUN_OPTS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
