@@ -25,13 +25,24 @@ Written atomically (temporary name, then rename). Loading checks that the file i
 of this format version, of the same data schema, that its metadata has every key with the
 right type, that its feature list is the one this version computes for its feature set and
 that the weights fit the config, and names the mismatch otherwise.
+
+**Content hash.** safetensors has no checksum, so the metadata also records
+``"content_sha256"``: the sha256 of the metadata JSON without that key (keys sorted), of the
+header's tensor table (names, dtypes, shapes, offsets; keys sorted) and of every byte after
+the header (the tensors). Loading recomputes it once the file has passed the checks above and
+refuses a file whose hash does not match (:class:`CheckpointContentError`): one bit flipped
+in the weights is refused, not flown. A checkpoint written before pilotclone recorded the
+hash has none: it still loads, with an :class:`UnsealedCheckpointWarning` (saving it again,
+or ``pilotclone convert-checkpoint``'s output, seals it).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import pickle
 import struct
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +65,8 @@ LEGACY_FORMAT_VERSION = 1
 KIND = "pilotclone-policy"
 METADATA_KEY = "pilotclone"
 EXTRA_TENSOR_PREFIX = "@extra/"
+CONTENT_HASH_KEY = "content_sha256"
+"""Metadata key of the file's content hash (see the module's doc)."""
 _MAX_HEADER = 100_000_000  # safetensors' own limit on the JSON header
 # Keys of the metadata JSON written by save_checkpoint; ``extra`` may not reuse them.
 _RESERVED = frozenset(
@@ -71,6 +84,7 @@ _RESERVED = frozenset(
         "extra",
         "state_dict",
         "_path",
+        CONTENT_HASH_KEY,
     }
 )
 _TAGS = ("__tensor__", "__tuple__", "__items__")
@@ -78,6 +92,16 @@ _TAGS = ("__tensor__", "__tuple__", "__items__")
 
 class CheckpointError(PilotcloneError, ValueError):
     """A checkpoint that is missing, truncated, of another schema, or for other features."""
+
+
+class CheckpointContentError(CheckpointError):
+    """A checkpoint whose content hash does not match its bytes: changed or damaged after it
+    was written."""
+
+
+class UnsealedCheckpointWarning(UserWarning):
+    """A checkpoint without a content hash (written before pilotclone recorded one): a change
+    to its weights cannot be detected."""
 
 
 @dataclass
@@ -200,11 +224,69 @@ def save_checkpoint(ckpt: PolicyCheckpoint, path: str | Path, extra: dict | None
         "extra": _encode(extra, extra_tensors, "extra"),
     }
     tensors.update({k: _plain_tensor(v) for k, v in extra_tensors.items()})
+    # the tensors' bytes and table do not depend on the metadata: lay the file out once to
+    # hash them, then write it with the hash in its metadata
+    draft = safetensors.torch.save(tensors, metadata={METADATA_KEY: json.dumps(meta)})
+    table, payload = _table_and_payload(draft)
+    meta[CONTENT_HASH_KEY] = content_sha256(meta, table, payload)
     header = json.dumps(meta, separators=(",", ":"))
     data = safetensors.torch.save(tensors, metadata={METADATA_KEY: header})
+    if _table_and_payload(data) != (table, payload):  # safetensors laid them out otherwise
+        raise RuntimeError("safetensors laid the tensors out differently on a second save")
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
     return path
+
+
+# --- the content hash ----------------------------------------------------------------------
+
+
+def _canonical(obj: Any) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode("utf-8")
+
+
+def content_sha256(meta: dict[str, Any], table: dict[str, Any], payload: bytes) -> str:
+    """The content hash of a checkpoint: sha256 of its metadata JSON without
+    :data:`CONTENT_HASH_KEY`, of its tensor table and of its tensor bytes (each canonical:
+    keys sorted, no spaces; NUL between them)."""
+    h = hashlib.sha256()
+    h.update(_canonical({k: v for k, v in meta.items() if k != CONTENT_HASH_KEY}))
+    h.update(b"\0")
+    h.update(_canonical(table))
+    h.update(b"\0")
+    h.update(payload)
+    return h.hexdigest()
+
+
+def _table_and_payload(data: bytes) -> tuple[dict[str, Any], bytes]:
+    """A safetensors file's tensor table (its header less ``__metadata__``) and the bytes
+    after its header."""
+    (n,) = struct.unpack("<Q", data[:8])
+    header = json.loads(data[8 : 8 + n].decode("utf-8"))
+    return {k: v for k, v in header.items() if k != "__metadata__"}, data[8 + n :]
+
+
+def _check_content(path: Path, meta: dict[str, Any], data: bytes) -> None:
+    """Refuse a file whose content hash does not match; warn about one without a hash."""
+    recorded = meta.get(CONTENT_HASH_KEY)
+    if recorded is None:
+        warnings.warn(
+            f"{path}: a checkpoint without a content hash (written before pilotclone recorded "
+            "one): a change to its weights cannot be detected; save it again to seal it",
+            UnsealedCheckpointWarning,
+            stacklevel=3,
+        )
+        return
+    table, payload = _table_and_payload(data)
+    actual = content_sha256(meta, table, payload)
+    if recorded != actual:
+        raise CheckpointContentError(
+            f"{path}: its content hash does not match: the file records {CONTENT_HASH_KEY} "
+            f"{str(recorded)[:16]}..., its metadata, tensor table and weights hash to "
+            f"{actual[:16]}...; the file was changed or damaged after it was written (a "
+            "flipped bit in its weights?): do not fly it; copy it again or write it again "
+            "(a training run: resume it or train again)"
+        )
 
 
 # --- reading -------------------------------------------------------------------------------
@@ -349,8 +431,15 @@ def read_blob(path: str | Path) -> dict[str, Any]:
     Keys: those of the metadata JSON (``kind``, ``format_version``, ``config``, ...),
     ``state_dict`` (the weights), each key of ``extra`` at the top level (tensors and tuples
     restored), and ``_path`` (the file read; a run folder means its ``checkpoints/best.pt``).
-    Nothing is unpickled.
+    Nothing is unpickled. The content hash is checked last (see the module's doc).
     """
+    blob, meta, data = _read_blob(path)
+    _check_content(Path(blob["_path"]), meta, data)
+    return blob
+
+
+def _read_blob(path: str | Path) -> tuple[dict[str, Any], dict[str, Any], bytes]:
+    """:func:`read_blob` before its content check, with the metadata and the file's bytes."""
     path = _resolve(path)
     data = path.read_bytes()
     raw = _header_metadata(path, data)
@@ -392,12 +481,15 @@ def read_blob(path: str | Path) -> dict[str, Any]:
     blob["state_dict"] = {n: tensors[n] for n in weights}
     blob.update(decoded["extra"])
     blob["_path"] = str(path)
-    return blob
+    if CONTENT_HASH_KEY in meta and not isinstance(meta[CONTENT_HASH_KEY], str):
+        raise CheckpointError(f"{path}: checkpoint metadata {CONTENT_HASH_KEY!r} is not a string")
+    return blob, meta, data
 
 
 def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> PolicyCheckpoint:
-    """Load a checkpoint file, or a training run folder's best checkpoint."""
-    blob = read_blob(path)
+    """Load a checkpoint file, or a training run folder's best checkpoint. The structure is
+    checked first (each problem named), the content hash last."""
+    blob, meta, data = _read_blob(path)
     where = blob["_path"]
     unknown = set(blob["config"]) - PolicyConfig.field_names()
     if unknown:
@@ -423,6 +515,7 @@ def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> Poli
         CompositeLSTMAutoencoder(len(feats), config).load_state_dict(blob["state_dict"])
     except RuntimeError as e:
         raise CheckpointError(f"{where}: the weights do not fit the config ({e})") from None
+    _check_content(Path(where), meta, data)
     return PolicyCheckpoint(
         config=config,
         features=feats,

@@ -38,11 +38,19 @@ match torch's within :data:`PARITY_ATOL` on random windows at batch 1 and a larg
 :func:`load_onnx_policy` checks the file (an ONNX model, with our metadata, of this format
 and data schema, for the features this version computes, with the expected input and output)
 and names what is wrong otherwise.
+
+**Content hash.** The metadata also records ``"content_sha256"``: the sha256 of the metadata
+JSON without that key (keys sorted) and of the graph (nodes and weights, protobuf's
+deterministic serialisation). :func:`load_onnx_policy` recomputes it after the checks above
+and refuses a model whose hash does not match (a flipped bit in its weights); a model
+exported before pilotclone recorded the hash loads with an
+:class:`~pilotclone.policy.checkpoint.UnsealedCheckpointWarning` (export it again to seal it).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import logging
 import warnings
@@ -59,7 +67,14 @@ from pilotclone.data.features import FEATURE_SETS
 from pilotclone.data.files import SCHEMA_VERSION as DATA_SCHEMA_VERSION
 from pilotclone.data.windows import MinMaxScaler
 from pilotclone.errors import PilotcloneError
-from pilotclone.policy.checkpoint import PolicyCheckpoint, _decode, _encode
+from pilotclone.policy.checkpoint import (
+    CONTENT_HASH_KEY,
+    PolicyCheckpoint,
+    UnsealedCheckpointWarning,
+    _canonical,
+    _decode,
+    _encode,
+)
 from pilotclone.policy.model import PolicyConfig
 from pilotclone.policy.runtime import WindowedPilot
 
@@ -330,6 +345,10 @@ def export_onnx(
         f"{OUTPUT_NAME} float32 (batch, 4) normalised commands; see metadata 'pilotclone'"
     )
     del proto.metadata_props[:]
+    # the graph as a reader parses it back, hashed with the metadata
+    meta[CONTENT_HASH_KEY] = content_sha256(
+        meta, onnx.load_model_from_string(proto.SerializeToString()).graph
+    )
     entry = proto.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps(meta, separators=(",", ":"))
     onnx.checker.check_model(proto)
@@ -359,6 +378,39 @@ def export_onnx(
 
 
 # --- reading ---------------------------------------------------------------------------------
+
+
+def content_sha256(meta: dict[str, Any], graph) -> str:
+    """The exported model's content hash: sha256 of its metadata JSON without
+    ``content_sha256`` (keys sorted, no spaces), a NUL, and its graph (protobuf's
+    deterministic serialisation)."""
+    h = hashlib.sha256(_canonical({k: v for k, v in meta.items() if k != CONTENT_HASH_KEY}))
+    h.update(b"\0")
+    h.update(graph.SerializeToString(deterministic=True))
+    return h.hexdigest()
+
+
+def _check_content(path: Path, meta: dict[str, Any], proto) -> None:
+    """Refuse a model whose content hash does not match; warn about one without a hash."""
+    recorded = meta.get(CONTENT_HASH_KEY)
+    if recorded is None:
+        warnings.warn(
+            f"{path}: an ONNX policy without a content hash (exported before pilotclone "
+            "recorded one): a change to its weights cannot be detected; export it again to "
+            "seal it",
+            UnsealedCheckpointWarning,
+            stacklevel=4,
+        )
+        return
+    actual = content_sha256(meta, proto.graph)
+    if recorded != actual:
+        raise _fail(
+            path,
+            f"its content hash does not match: the file records {CONTENT_HASH_KEY} "
+            f"{str(recorded)[:16]}..., its metadata and graph hash to {actual[:16]}...; the "
+            "file was changed or damaged after it was exported (a flipped bit in its "
+            "weights?): do not fly it; copy it again or export it again",
+        )
 
 
 def _fail(path: Path, msg: str) -> OnnxPolicyError:
@@ -500,6 +552,7 @@ def _policy_from_proto(path: Path, proto, data: bytes) -> OnnxPolicy:
         training = _decode(meta["training"], {}, set())
     except (ValueError, RecursionError) as e:
         raise _fail(path, f"damaged ONNX policy metadata ({e})") from None
+    _check_content(path, meta, proto)
     opsets = [o.version for o in proto.opset_import if o.domain in ("", "ai.onnx")]
     return OnnxPolicy(
         path=path,
