@@ -13,7 +13,7 @@ from pilotclone.aircraft.base import TrimPoint
 from pilotclone.bench.server import expert_flight, untrained_policy
 from pilotclone.policy import PolicyCheckpoint, PolicyConfig, load_checkpoint
 from pilotclone.policy.checkpoint import save_checkpoint
-from pilotclone.serve import PilotServer, expert_spec, policy_spec
+from pilotclone.serve import PilotServer, expert_spec, load_served_policy, policy_spec
 from pilotclone.sim.trajectory import Trajectory
 
 #: A tiny network on the dcm24 features: quick, and its commands vary with the state.
@@ -46,8 +46,12 @@ def trims() -> list[TrimPoint]:
 
 
 @pytest.fixture
-def policy_server(tiny_policy: PolicyCheckpoint) -> Iterator[PilotServer]:
-    with PilotServer(policy_spec(tiny_policy, F16()), port=0) as server:
+def policy_server(policy_file: Path) -> Iterator[PilotServer]:
+    """The tiny policy served on torch, stated (the bit-for-bit comparisons are against the
+    torch pilot in-process; the default backend is onnxruntime)."""
+    policy = load_served_policy(policy_file, backend="torch")
+    with PilotServer(policy_spec(policy, F16()), port=0) as server:
+        assert "torch" in server.spec.description
         yield server
 
 

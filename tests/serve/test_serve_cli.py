@@ -73,7 +73,8 @@ def test_serve_command_answers_and_stops_on_signal(
 ) -> None:
     cmd = [sys.executable, "-c", "from pilotclone.cli import app; app()", "serve"]
     cmd += ["--pilot", pilot, "--port", "0"]
-    cmd += ["--policy", str(policy_file)] if pilot == "policy" else []
+    # the torch backend stated: the default (onnxruntime) exports first (test_serve_backend)
+    cmd += ["--policy", str(policy_file), "--backend", "torch"] if pilot == "policy" else []
     proc = subprocess.Popen(
         cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=dict(os.environ)
     )

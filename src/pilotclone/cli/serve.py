@@ -11,8 +11,7 @@ from __future__ import annotations
 import ipaddress
 import logging
 import signal
-from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
@@ -21,31 +20,6 @@ from pilotclone.cli.options import Policy, Xcg
 from pilotclone.errors import UnknownNameError
 
 PILOTS = ("policy", "expert")
-BACKENDS = ("auto", "torch", "onnxruntime")
-
-
-def _load(path: Path, backend: str) -> Any:
-    """The policy of ``path`` for ``backend``: a checkpoint (torch) or an ONNX model
-    (onnxruntime); ``onnxruntime`` with a checkpoint exports it to a temporary file first
-    (:func:`pilotclone.policy.onnx.export_onnx`, which checks parity with torch)."""
-    from pilotclone.policy.runtime import ONNX_SUFFIX, load_policy
-    from pilotclone.serve.server import ServerError
-
-    is_onnx = path.suffix.lower() == ONNX_SUFFIX
-    if backend == "torch" and is_onnx:
-        raise ServerError(f"{path}: an exported ONNX model runs on onnxruntime, not torch")
-    loaded = load_policy(path)
-    if backend != "onnxruntime" or is_onnx:
-        return loaded
-    import tempfile
-
-    from pilotclone.policy.onnx import export_onnx, load_onnx_policy
-
-    typer.echo(f"exporting {path} to ONNX for onnxruntime ...", err=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "policy.onnx"
-        export_onnx(loaded, out)
-        return load_onnx_policy(out)  # holds the model's bytes; the file may go
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -82,8 +56,9 @@ def serve(
     backend: Annotated[
         str,
         typer.Option(
-            help="auto (the file's: onnxruntime for .onnx, torch for a checkpoint), torch, or "
-            "onnxruntime (a checkpoint is exported to ONNX at start)."
+            help="auto (onnxruntime, the faster: a checkpoint is exported to ONNX at start, "
+            "after the export's parity check with torch; torch if onnxruntime is missing or "
+            "the export fails), torch, or onnxruntime (an export failure is an error)."
         ),
     ] = "auto",
     threads: Annotated[int, typer.Option(help="Threads of the learned pilot's network.")] = 1,
@@ -92,7 +67,14 @@ def serve(
     """Serve the learned pilot (or the expert) to an external simulator over UDP: one frame
     (time, states, applied controls) in, the pilot's commands out. Ctrl-C stops."""
     from pilotclone.aircraft.registry import get_aircraft
-    from pilotclone.serve.server import PilotServer, ServerError, expert_spec, policy_spec
+    from pilotclone.serve.server import (
+        BACKENDS,
+        PilotServer,
+        ServerError,
+        expert_spec,
+        load_served_policy,
+        policy_spec,
+    )
     from pilotclone.serve.wire import VERSION
 
     if pilot not in PILOTS:
@@ -105,11 +87,11 @@ def serve(
                 "--pilot policy needs --policy CKPT (a checkpoint, a training run folder or an "
                 "exported .onnx model); --pilot expert needs none"
             )
-        loaded = _load(policy, backend)
-        name = aircraft or loaded.aircraft
-        if name.strip().lower() != loaded.aircraft:
-            raise ServerError(f"{policy}: a policy for {loaded.aircraft!r}, not for {name!r}")
-        spec = policy_spec(loaded, get_aircraft(name, xcg=xcg), threads=threads)
+        loaded = load_served_policy(
+            policy, backend, aircraft=aircraft, say=lambda m: typer.echo(m, err=True)
+        )
+        ac = get_aircraft(aircraft or loaded.aircraft, xcg=xcg)
+        spec = policy_spec(loaded, ac, threads=threads)
     else:
         if policy is not None:
             raise ServerError("--policy is for --pilot policy; --pilot expert flies no policy")

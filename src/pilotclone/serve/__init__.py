@@ -22,6 +22,7 @@ from pilotclone.serve.server import (
     PortInUseError,
     ServerError,
     expert_spec,
+    load_served_policy,
     policy_spec,
 )
 from pilotclone.serve.wire import VERSION, ErrorCode, MessageType, WireError
@@ -43,5 +44,6 @@ __all__ = [
     "ServerErrorReply",
     "WireError",
     "expert_spec",
+    "load_served_policy",
     "policy_spec",
 ]

@@ -43,6 +43,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -142,6 +143,82 @@ def policy_spec(policy: Any, aircraft: Aircraft, *, threads: int | None = 1) -> 
             f"learned pilot ({cfg.feature_set}, window {cfg.window}, {backend}) on {aircraft.name}"
         ),
     )
+
+
+#: The learned pilot's backends: ``auto`` is onnxruntime (the faster, docs/wire-format.md)
+#: for a checkpoint when onnxruntime is installed and the export passes its parity check,
+#: else torch; an ``.onnx`` file always runs on onnxruntime.
+BACKENDS = ("auto", "torch", "onnxruntime")
+
+
+def _onnx_available() -> str | None:
+    """None when the ONNX export and onnxruntime can be imported, else why not."""
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError as e:
+        return str(e)
+    return None
+
+
+def load_served_policy(
+    path: str | Path,
+    backend: str = "auto",
+    *,
+    aircraft: str | None = None,
+    say: Callable[[str], None] | None = None,
+) -> Any:
+    """The policy of ``path`` as the server flies it on ``backend`` (:data:`BACKENDS`): an
+    :class:`~pilotclone.policy.onnx.OnnxPolicy` (onnxruntime) or a
+    :class:`~pilotclone.policy.PolicyCheckpoint` (torch).
+
+    A checkpoint on ``onnxruntime`` (and on ``auto``, the default) is exported at start to a
+    temporary ONNX model by :func:`~pilotclone.policy.onnx.export_onnx`, which refuses an
+    export whose commands differ from torch's by more than its
+    :data:`~pilotclone.policy.onnx.PARITY_ATOL`. With ``auto``, a missing onnxruntime or a
+    failed export falls back to torch (said through ``say``); with ``onnxruntime`` it is an
+    error. ``aircraft``: the aircraft it will fly, refused (before any export) when the
+    policy was trained for another. ``say`` gets one-line progress messages."""
+    from pilotclone.errors import UnknownNameError
+    from pilotclone.policy.runtime import ONNX_SUFFIX, load_policy
+
+    say = say or (lambda msg: None)
+    if backend not in BACKENDS:
+        raise UnknownNameError("backend", backend, BACKENDS)
+    path = Path(path)
+    is_onnx = path.suffix.lower() == ONNX_SUFFIX
+    if backend == "torch" and is_onnx:
+        raise ServerError(f"{path}: an exported ONNX model runs on onnxruntime, not torch")
+    loaded = load_policy(path)
+    if aircraft is not None and aircraft.strip().lower() != loaded.aircraft:
+        raise ServerError(f"{path}: a policy for {loaded.aircraft!r}, not for {aircraft!r}")
+    if backend == "torch" or is_onnx:
+        return loaded
+    missing = _onnx_available()
+    if missing is not None:
+        if backend == "onnxruntime":
+            raise ServerError(
+                f"--backend onnxruntime needs onnx and onnxruntime ({missing}): "
+                "pip install onnx onnxruntime, or --backend torch"
+            )
+        say(f"onnxruntime is not installed ({missing}): serving {path} on torch")
+        return loaded
+    import tempfile
+
+    from pilotclone.policy.onnx import OnnxPolicyError, export_onnx, load_onnx_policy
+
+    say(f"exporting {path} to ONNX for onnxruntime (parity with torch checked) ...")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "policy.onnx"
+        try:
+            res = export_onnx(loaded, out)
+        except OnnxPolicyError as e:
+            if backend == "onnxruntime":
+                raise
+            say(f"the ONNX export failed ({e}): serving {path} on torch")
+            return loaded
+        say(f"exported: onnxruntime within {res.parity_max_abs_diff:.2g} of torch")
+        return load_onnx_policy(out)  # holds the model's bytes; the file may go
 
 
 def expert_spec(aircraft: Aircraft) -> PilotSpec:
