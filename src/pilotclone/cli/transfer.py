@@ -33,7 +33,7 @@ def transfer(
     ] = None,
     scaling: Annotated[
         str, typer.Option(help="Input scaler: refit (on the target demos) or keep (source's).")
-    ] = "refit",
+    ] = "keep",
     lr: Annotated[float, typer.Option(help="Fine-tuning learning rate (thesis: 1e-5).")] = 1e-5,
     epochs: Annotated[int, typer.Option(help="Epochs of the transfer (variant a).")] = 200,
     full_epochs: Annotated[int, typer.Option(help="Epochs of full fine-tuning (d).")] = 20,
@@ -85,7 +85,7 @@ def transfer(
 def compare_models(
     aircraft: Annotated[
         str, typer.Option(help="Aircraft to compare, comma-separated.")
-    ] = "f16,jsbsim:f16:surface,jsbsim:f15:surface",
+    ] = "f16,jsbsim:f16:surface,jsbsim:A4:surface",
     speeds: Annotated[str, typer.Option(help="Speeds ft/s (list or start:stop:step).")] = (
         "600,750,900"
     ),

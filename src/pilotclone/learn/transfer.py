@@ -21,10 +21,11 @@ Variants (:data:`VARIANTS`), all trained on the same target demonstrations and e
   fine-tuned again, the same way, on the demonstrations plus that round (its labels are
   counted as target data).
 
-Input scaling (``scaling``): ``refit`` fits the min-max scaler on the target demonstrations
-(what ``b`` must do), ``keep`` keeps the source's. The outputs are always normalised by the
-flying aircraft's control limits (the runtime's rule, ``PolicyPilot.for_aircraft``), so the
-output scaling follows the target by construction.
+Input scaling (``scaling``): ``keep`` (the default) keeps the source's min-max scaler, the one
+the frozen encoder learned with; ``refit`` fits it on the target demonstrations (what ``b``
+must do). Measured on ``jsbsim:f16:surface`` (docs/transfer.md) neither is better. The
+outputs are always normalised by the flying aircraft's control limits (the runtime's rule,
+``PolicyPilot.for_aircraft``), so the output scaling follows the target by construction.
 
 Because the frozen layers see the same windows every epoch and have no dropout, the transfer
 variant computes their output once and trains the open layers on it: the same gradients as
@@ -101,7 +102,7 @@ class TransferConfig:
     points: tuple[tuple[float, float], ...] | None = None
     #: the target's expert; None: ``ndi`` where the target has equations, else ``indi``
     expert: str | None = None
-    scaling: str = "refit"
+    scaling: str = "keep"
     lr: float = THESIS_TRANSFER_LR
     epochs: int = 200
     #: from scratch (variant b): behaviour cloning's rate and epochs
