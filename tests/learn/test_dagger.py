@@ -173,3 +173,42 @@ def test_samples_past_the_physical_range_are_never_targets(tmp_path: Path) -> No
     assert runs.mask[0, :300].all() and not runs.mask[0, 300:].any() and runs.mask[1].all()
     assert np.isfinite(runs.features).all()
     assert np.abs(runs.features.astype(np.float32)).max() < 1e6
+
+
+def test_offset_starts_keep_the_trim_runs_and_perturb_the_copies_seeded() -> None:
+    from pilotclone.learn.dagger import offset_starts
+
+    ac = F16()
+    trims = ac.trim_batch([650.0, 800.0], [12000.0, 12000.0])
+    x0 = np.stack([tp.state for tp in trims])
+    runs, perturb = offset_starts(ac, trims, 2, seed=3)
+    assert len(runs) == 6 and runs[2] is trims[0] and runs[5] is trims[1]
+    x = np.concatenate([x0] * 3)
+    y = perturb(0, x)
+    assert perturb(1, x) is None  # only the start is moved
+    np.testing.assert_array_equal(y[:2], x0)  # the trim points themselves fly too
+    d = y[2:] - x[2:]
+    assert np.all(np.abs(np.degrees(d[:, 3:6])) <= 5.0 + 1e-9)  # the offsets preset's sizes
+    assert np.all(np.abs(np.degrees(d[:, 6:9])) <= 10.0 + 1e-9)
+    assert np.all(np.abs(d[:, 0] / x[2:, 0]) <= 0.05 + 1e-12)
+    assert np.all(np.abs(d[:, 6:9]).max(axis=1) > 0)  # every copy is moved
+    np.testing.assert_array_equal(offset_starts(ac, trims, 2, seed=3)[1](0, x), y)
+    assert not np.array_equal(offset_starts(ac, trims, 2, seed=4)[1](0, x), y)
+
+
+def test_offsets_are_validated() -> None:
+    with pytest.raises(DaggerError, match=r"offsets must be an integer 0\.\.16"):
+        DaggerConfig(offsets=-1)
+    with pytest.raises(DaggerError, match="guided gate reference"):
+        DaggerConfig(offsets=1, reference="same-time")
+
+
+def test_a_round_with_offsets_flies_every_copy(bc_policy: Path, small_demos: Path, tmp_path):
+    out = tmp_path / "d"
+    run_dagger(bc_policy, small_demos, out, DaggerConfig(iterations=1, offsets=1, **LOOP))
+    man = json.loads((out / "rounds" / "round-000.json").read_text())
+    assert man["n_runs"] == 4 and man["offsets"] == 1
+    t = pq.read_table(out / "rounds" / "round-000.parquet", columns=["run_id", "vt_fps"])
+    first = t.to_pandas().groupby("run_id")["vt_fps"].first().to_numpy()
+    assert first[0] == pytest.approx(650.0) and first[1] == pytest.approx(800.0)
+    assert not np.allclose(first[2:], [650.0, 800.0])

@@ -102,6 +102,13 @@ def dagger(
             "validation (lowest MSE)."
         ),
     ] = "closed-loop",
+    offsets: Annotated[
+        int,
+        typer.Option(
+            help="Extra runs per training trim point in each round, from seeded random starts "
+            "off the trim (attitude +-5 deg, rates +-10 deg/s, speed +-5 %); 0..16."
+        ),
+    ] = 0,
     from_scratch: Annotated[
         bool, typer.Option(help="Retrain from scratch instead of a warm start.")
     ] = False,
@@ -137,6 +144,7 @@ def dagger(
         lead_in_s=lead_in,
         beta0=beta0,
         dart_noise=noise,
+        offsets=offsets,
         max_epochs=epochs,
         select=select,
         warm_start=not from_scratch,

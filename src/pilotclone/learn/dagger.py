@@ -69,10 +69,11 @@ from pilotclone.learn.bc import TrainingError, read_metrics, train
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
 from pilotclone.policy.runtime import PolicyPilot
+from pilotclone.sim.disturbances import InitialOffsets
 from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.gate import REFERENCES, Envelope, GatedPilot
 from pilotclone.sim.grids import grid_axes, grid_points, parse_values
-from pilotclone.sim.rollout import rollout
+from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
 
 METHODS = ("limit", "dagger", "dart")
@@ -105,6 +106,10 @@ class DaggerConfig:
     beta_schedule: str = "exponential"
     beta_decay: float = 0.5
     dart_noise: float = 0.05
+    #: extra runs per training trim point in each round, each from a seeded random start off
+    #: the trim state (the ``offsets`` disturbance preset: attitude +-5 deg, body rates
+    #: +-10 deg/s, speed +-5 %); 0: the trim points only (the thesis)
+    offsets: int = 0
     warm_start: bool = True
     #: training budget of each retraining (a warm start needs fewer epochs than BC)
     max_epochs: int = 10
@@ -132,6 +137,13 @@ class DaggerConfig:
             raise DaggerError(f"recovery_limit_dps must be positive, got {self.recovery_limit_dps}")
         if self.limit_dps is not None and not self.limit_dps > 0:
             raise DaggerError(f"limit_dps must be positive, got {self.limit_dps}")
+        if not (isinstance(self.offsets, int) and 0 <= self.offsets <= 16):
+            raise DaggerError(f"offsets must be an integer 0..16, got {self.offsets!r}")
+        if self.offsets and self.reference == "same-time":
+            raise DaggerError(
+                "offsets need the guided gate reference: the same-time reference is the "
+                "expert's flight from the trim point itself, which an offset start is not"
+            )
         if not (self.margin > 0 and self.lead_in_s >= 0 and self.dart_noise >= 0):
             raise DaggerError("margin must be > 0, lead_in_s and dart_noise >= 0")
         if not 0.0 <= self.beta0 <= 1.0:
@@ -291,6 +303,11 @@ def fly_round(
     expert = ExpertPilot(controller or NDIRateController(ac), SplitS())
     seed = cfg.seed * 1000 + iteration
     info: dict[str, Any] = {}
+    perturb = None
+    if cfg.offsets:
+        trims, perturb = offset_starts(ac, trims, cfg.offsets, seed)
+        expert_flight = None  # the guided reference needs none (checked by DaggerConfig)
+        info["offsets"] = cfg.offsets
     if method == "limit":
         if cfg.limit_dps is None:
             raise DaggerError("Limit-DAgger needs a critical limit: give limit_dps or a file")
@@ -305,22 +322,43 @@ def fly_round(
             envelope=Envelope() if cfg.envelope_guard else None,
             recovery_limit_dps=cfg.recovery_limit_dps,
         )
-        traj = rollout(ac, pilot, trims, maneuver="split-s")
+        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
         info["hand_overs"] = int(pilot.hand_overs.sum())
         info["hand_overs_envelope"] = int(pilot.hand_overs_envelope.sum())
         info["threshold_dps"] = pilot.threshold_dps
     elif method == "dagger":
         beta = cfg.beta(iteration)
         pilot = MixturePilot(PolicyPilot.for_aircraft(policy, ac), expert, beta, seed)
-        traj = rollout(ac, pilot, trims, maneuver="split-s")
+        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
         info["beta"] = beta
         info["hand_overs"] = int(np.count_nonzero(np.diff(traj.pilot, axis=1) == 1))
     else:
         pilot = NoisyExpert(expert, cfg.dart_noise, seed)
-        traj = rollout(ac, pilot, trims, maneuver="split-s")
+        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
         info["noise"] = cfg.dart_noise
         info["hand_overs"] = 0
     return traj, info
+
+
+def offset_starts(
+    ac: Aircraft, trims: list[TrimPoint], copies: int, seed: int
+) -> tuple[list[TrimPoint], Callable[[int, np.ndarray], np.ndarray | None]]:
+    """The trim points followed by ``copies`` more of each, and the ``rollout`` hook that starts
+    every copy off its trim state by the ``offsets`` preset's seeded random offsets (the first
+    ``len(trims)`` runs start at the trim points themselves)."""
+    n = len(trims)
+    runs = list(trims) * (1 + copies)
+    off = InitialOffsets()
+    off.start(ac, runs, seed=np.random.SeedSequence([seed, 7919]), sample_dt_s=SAMPLE_DT_S,
+              substeps=SUBSTEPS)  # fmt: skip
+
+    def perturb(i: int, x: np.ndarray) -> np.ndarray | None:
+        y = off.perturb(i, x)
+        if y is not None:
+            y[:n] = x[:n]
+        return y
+
+    return runs, perturb
 
 
 def write_round(
