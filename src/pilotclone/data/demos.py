@@ -234,7 +234,7 @@ def generate_demos(
             f"a worker process died (killed, or out of memory) while flying "
             f"{len(spec.speeds_fps)} trim points on {where}; nothing was "
             "written: rerun the command (fewer --workers if memory is short)"
-            + ("" if ex.name == "local" else f" ({e})")
+            + f" ({e})"
         ) from None
     finally:
         if executor is None:
