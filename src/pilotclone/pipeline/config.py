@@ -137,6 +137,8 @@ class DaggerSection:
     lead_in_s: float = option(1.0, "seconds before a hand-over kept", low=0.0, high=30.0)
     beta0: float = option(0.5, "classic DAgger: expert share, iteration 1", low=0.0, high=1.0)
     dart_noise: float = option(0.05, "DART: noise, fraction of limits", low=0.0, high=1.0)
+    offsets: int = option(0, "extra runs per training point per round, from seeded offset "
+                          "starts", low=0, high=16)  # fmt: skip
     epochs: int = option(10, "epoch limit of each retraining", low=1, high=100_000)
     select: str = option("closed-loop", "epoch kept from each retraining",
                          choices=("closed-loop", "validation"))  # fmt: skip

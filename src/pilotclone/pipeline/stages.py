@@ -212,6 +212,7 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
         lead_in_s=d.lead_in_s,
         beta0=d.beta0,
         dart_noise=d.dart_noise,
+        offsets=d.offsets,
         max_epochs=d.epochs,
         select=d.select,
         warm_start=not d.from_scratch,
