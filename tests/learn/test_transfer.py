@@ -180,3 +180,11 @@ def test_tiny_transfer_to_jsbsim_f16(source: Path, tmp_path: Path) -> None:
     r = CliRunner().invoke(app, ["transfer", "--policy", str(source), "--out", str(tmp_path / "u"),
                                  "--target", "jsbsim:f16", "--variants", "q"])  # fmt: skip
     assert r.exit_code != 0 and "unknown variant 'q'" in r.output
+    # evaluate flies the transferred pilot on the target, against the target's own expert
+    r = CliRunner().invoke(app, ["evaluate", "--policy", str(tmp_path / "t"), "--aircraft",
+                                 "jsbsim:f16:surface", "--speeds", "750", "--altitudes",
+                                 "15000", "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    g = next(iter(rep["grids"].values())) if "grids" in rep else rep
+    assert g["n_runs"] == 1 and g["expert_success_rate"] == 1.0  # INDI flies its Split-S

@@ -89,7 +89,7 @@ def evaluate(
         if expert != "ndi":
             raise ValueError(
                 "--expert chooses the expert flown with --pilot expert; a --policy is compared "
-                "with the NDI expert"
+                "with the aircraft's expert (NDI where it has equations of motion, else INDI)"
             )
         if dist is not None:
             evaluate_policy(

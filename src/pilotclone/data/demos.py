@@ -233,8 +233,7 @@ def generate_demos(
         raise DemosWorkerError(
             f"a worker process died (killed, or out of memory) while flying "
             f"{len(spec.speeds_fps)} trim points on {where}; nothing was "
-            "written: rerun the command (fewer --workers if memory is short)"
-            + f" ({e})"
+            "written: rerun the command (fewer --workers if memory is short)" + f" ({e})"
         ) from None
     finally:
         if executor is None:

@@ -227,11 +227,20 @@ def trim_points(
 def expert_reference(
     aircraft: Aircraft, trims: list[TrimPoint], *, disturbance: Disturbances | None = None
 ) -> Trajectory:
-    """The guided NDI expert's Split-S from ``trims``: the reference every pilot is compared
-    with (flown in ``disturbance``, if given)."""
+    """The guided expert's Split-S from ``trims``: the reference every pilot is compared with
+    (flown in ``disturbance``, if given). The expert is NDI where the aircraft offers its
+    equations of motion, else INDI (a JSBSim aircraft; its identified table from the cache)."""
+    from pilotclone.aircraft.base import has_equations
+    from pilotclone.data.expert_demos import expert_controller
+
+    ctl = (
+        NDIRateController(aircraft)
+        if has_equations(aircraft)
+        else expert_controller(aircraft, "indi")
+    )
     return rollout(
         aircraft,
-        ExpertPilot(NDIRateController(aircraft), SplitS()),
+        ExpertPilot(ctl, SplitS()),
         trims,
         maneuver="split-s",
         disturbance=disturbance,
