@@ -142,6 +142,13 @@ def test_bad_values_are_named(doc: dict, pattern: str) -> None:
         ('evaluate.grids=["heldout72", "heldout72"]', r"evaluate\.grids: heldout72 given twice"),
         ('evaluate.grids=["700@12000", "800@12000"]', r"evaluate\.grids: at most one"),
         ("evaluate.grids=[]", r"evaluate\.grids: give at least one grid"),
+        ('transfer.targets=["jsbsim:nosuch"]', r"transfer\.targets\[0\]: unknown JSBSim "
+         r"aircraft 'nosuch'; valid: .*f16"),
+        ('transfer.targets=["f17"]', r"transfer\.targets\[0\]: unknown aircraft 'f17'"),
+        ('transfer.variants=["a", "z"]', r"transfer\.variants\[1\]: unknown value 'z'; "
+         r"valid: a, b, c, d, e"),
+        ("transfer.variants=[]", r"transfer: targets need at least one variant"),
+        ("transfer.demos=0", r"transfer\.demos: 0 is out of range"),
     ],
 )  # fmt: skip
 def test_bad_names_are_named(override: str, pattern: str) -> None:

@@ -272,3 +272,27 @@ def test_transfer_and_robustness_evaluations(tiny_run: Path, tmp_path: Path) -> 
     assert res_tab.rows_where(pilot="transfer (transfer)")
     assert res_tab.rows_where(pilot="robustness (robust)")
     assert "disturbance offsets (seed 3)" in page.text("results")
+
+
+def test_a_transfer_folder_reports_its_variants_not_its_target_demos(
+    tiny_run: Path, tmp_path: Path
+) -> None:
+    """``pilotclone transfer``'s folder (``transfer.json``): each ``variant-X`` evaluation is a
+    transfer evaluation; its ``target/`` demonstrations are the target's, not the run's."""
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    tdir = run / "transfer" / "jsbsim-f16-surface"
+    (tdir / "variant-a").mkdir(parents=True)
+    (tdir / "transfer.json").write_text("{}")
+    shutil.copytree(run / "demos", tdir / "target" / "demos")
+    rep = _json(run / "evaluation" / "evaluation.json")
+    (tdir / "variant-a" / "evaluation.json").write_text(
+        json.dumps({**rep, "aircraft": "jsbsim:f16:surface"})
+    )
+    from pilotclone.report.collect import collect_run
+
+    found = collect_run(run)
+    assert [d.folder for d in found.demos] == [run]
+    kinds = {e.folder.relative_to(run).as_posix(): e.kind for e in found.evaluations}
+    assert kinds["transfer/jsbsim-f16-surface/variant-a"] == "transfer"
+    assert build_report(run).problems == []

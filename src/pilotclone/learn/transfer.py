@@ -40,7 +40,8 @@ On disk (``OUT``)::
     OUT/target/demos/                the target demonstrations (a demonstration dataset)
     OUT/variant-X/checkpoints/best.pt  each variant's policy (flight context: the target)
     OUT/variant-X/metrics.jsonl      one line per epoch (prediction MSE per actuator, seconds)
-    OUT/variant-X/evaluation.json    closed loop on the target's grids
+    OUT/variant-X/evaluation.json    closed loop on the target's grids (``evaluate --save``'s
+                                     format: ``grids``, ``aircraft``, ``policy``)
     OUT/checkpoints/best.pt          the transferred pilot (variant a)
     OUT/comparison.json, comparison.md   the table of the variants
 """
@@ -344,10 +345,15 @@ def expert_flights(
 
 
 def grid_subset(name: str, every: int) -> tuple[list[float], list[float]]:
-    """Every ``every``-th point (speed-major) of the named grid."""
-    from pilotclone.sim.grids import grid_axes, grid_points
+    """Every ``every``-th point (speed-major) of the grid ``name``: a grid's name, or
+    ``SPEEDS@ALTITUDES`` (each a list or start:stop:step, every pair)."""
+    from pilotclone.sim.grids import grid_axes, grid_points, parse_values
 
-    s, a = grid_points(*grid_axes(name))
+    if "@" in name:
+        sp, al = name.split("@", 1)
+        s, a = grid_points(parse_values(sp, "speeds"), parse_values(al, "altitudes"))
+    else:
+        s, a = grid_points(*grid_axes(name))
     return s[::every].tolist(), a[::every].tolist()
 
 
@@ -484,7 +490,13 @@ def run_transfer(
         write_text_atomic(
             vdir / "metrics.jsonl", "".join(json.dumps(m) + "\n" for m in res.metrics)
         )
-        rep = {}
+        # the format ``evaluate --save`` writes, so the report reads it as a transfer evaluation
+        rep: dict[str, Any] = {
+            "policy": str(vdir / "checkpoints" / "best.pt"),
+            "aircraft": ac.name,
+            "variant": v,
+            "grids": {},
+        }
         row: dict[str, Any] = {
             "variant": v,
             "what": VARIANTS[v],
@@ -502,7 +514,7 @@ def run_transfer(
             ev, _, _ = evaluate_pilot(
                 PolicyPilot.for_aircraft(ck, ac), ac, trims, expert=ref, skipped=skipped
             )
-            rep[g] = ev.to_dict()
+            rep["grids"][g] = ev.to_dict()
             row[f"{g}_success"] = ev.n_success
             row[f"{g}_runs"] = len(ev.runs)
             row[f"{g}_expert_success"] = sum(r.expert_verdict.success for r in ev.runs)

@@ -180,6 +180,24 @@ class RobustnessSection:
 
 
 @dataclass(frozen=True)
+class TransferSection:
+    """``pilotclone transfer``: the final policy moved to each target aircraft
+    (:class:`~pilotclone.learn.transfer.TransferConfig`)."""
+
+    targets: tuple[str, ...] = option(("jsbsim:f16:surface",),
+                                      "target aircraft (none: no transfer)")  # fmt: skip
+    demos: int = option(4, "target demonstrations, spread over the envelope", low=1, high=147)
+    variants: tuple[str, ...] = option(("a", "c"), "a transfer, b from scratch, c unchanged, "
+                                       "d full fine-tuning, e a + one Limit-DAgger round",
+                                       choices=("a", "b", "c", "d", "e"))  # fmt: skip
+    grids: tuple[str, ...] = option(("heldout72",), "the target's evaluation grids")
+    every: int = option(1, "evaluate every k-th point of each grid", low=1, high=1000)
+    epochs: int = option(200, "transfer fine-tuning epochs (lr 1e-5)", low=1, high=100_000)
+    scaling: str = option("keep", "input/output scaling", choices=("keep", "refit"))
+    seed: int = option(0, "seed of the fine-tuning", low=0, high=MAX_SEED)
+
+
+@dataclass(frozen=True)
 class ReportSection:
     """``pilotclone report``."""
 
@@ -202,6 +220,7 @@ class PipelineConfig:
     baselines: BaselinesSection = field(default_factory=BaselinesSection)
     evaluate: EvaluateSection = field(default_factory=EvaluateSection)
     robustness: RobustnessSection = field(default_factory=RobustnessSection)
+    transfer: TransferSection = field(default_factory=TransferSection)
     report: ReportSection = field(default_factory=ReportSection)
 
     def section(self, name: str) -> Any:
@@ -370,6 +389,7 @@ def check(cfg: PipelineConfig) -> PipelineConfig:
         ("robustness.grid", cfg.robustness.grid),
         *((f"dagger.eval_grids[{i}]", g) for i, g in enumerate(cfg.dagger.eval_grids)),
         *((f"evaluate.grids[{i}]", g) for i, g in enumerate(cfg.evaluate.grids)),
+        *((f"transfer.grids[{i}]", g) for i, g in enumerate(cfg.transfer.grids)),
     ):
         grid_points_of(grid, key)
     for key, values in (
@@ -379,6 +399,9 @@ def check(cfg: PipelineConfig) -> PipelineConfig:
         ("robustness.seeds", cfg.robustness.seeds),
         ("robustness.pilots", cfg.robustness.pilots),
         ("baselines.methods", cfg.baselines.methods),
+        ("transfer.targets", cfg.transfer.targets),
+        ("transfer.variants", cfg.transfer.variants),
+        ("transfer.grids", cfg.transfer.grids),
     ):
         dup = sorted({str(v) for v in values if values.count(v) > 1})
         if dup:
@@ -391,6 +414,13 @@ def check(cfg: PipelineConfig) -> PipelineConfig:
         raise ConfigError(
             "evaluate.grids: at most one SPEEDS@ALTITUDES grid (each is reported as 'custom')"
         )
+    if cfg.transfer.targets and not (cfg.transfer.variants and cfg.transfer.grids):
+        raise ConfigError("transfer: targets need at least one variant and one grid")
+    for i, t in enumerate(cfg.transfer.targets):
+        try:  # the name only: a JSBSim aircraft is loaded when the stage runs
+            _check_aircraft_name(t)
+        except (PilotcloneError, ValueError) as e:
+            raise ConfigError(f"transfer.targets[{i}]: {e}") from None
     if cfg.robustness.disturbances and not (cfg.robustness.seeds and cfg.robustness.pilots):
         raise ConfigError("robustness: disturbances need at least one seed and one pilot")
     from pilotclone.sim.disturbances import parse_disturbances
@@ -401,6 +431,20 @@ def check(cfg: PipelineConfig) -> PipelineConfig:
         except (PilotcloneError, ValueError) as e:
             raise ConfigError(f"robustness.disturbances[{i}]: {e}") from None
     return cfg
+
+
+def _check_aircraft_name(name: str) -> None:
+    """An aircraft name :func:`~pilotclone.aircraft.get_aircraft` knows (a JSBSim name is
+    resolved against the package's aircraft without loading it)."""
+    from pilotclone.aircraft import aircraft_names
+    from pilotclone.errors import UnknownNameError
+
+    if name.strip().lower().startswith("jsbsim:"):
+        from pilotclone.aircraft.jsbsim import parse_jsbsim_name
+
+        parse_jsbsim_name(name)
+    elif name.strip().lower() not in aircraft_names():
+        raise UnknownNameError("aircraft", name, [*aircraft_names(), "jsbsim:NAME[:MODE]"])
 
 
 def grid_points_of(grid: str, key: str = "grid") -> Any:

@@ -14,17 +14,18 @@ stage           writes (in the run folder)              the command it replaces
 ``critical``    ``critical/``                           ``critical-error --out RUN/critical``
 ``dagger``      ``dagger/``                             ``dagger --out RUN/dagger``
 ``baselines``   ``baselines/<method>/``                 ``dagger --method dagger|dart``
+``transfer``    ``transfer/<target>/``                  ``transfer --policy RUN/dagger``
 ``evaluate``    ``evaluation/``                         ``evaluate --policy RUN/dagger --save``
 ``robustness``  ``robustness/<pilot>-<dist>-seed<N>/``  ``evaluate --disturbance D --seed N``
 ``report``      ``report.html``, ``report_figures/``    ``report --run RUN``
 ==============  ======================================  =====================================
 
-Extension point (transfer, ``learn/transfer.py``): a stage is one :class:`Stage` entry in
-:data:`STAGES`, placed after the stages whose outputs it reads, with its settings a section
-of :class:`~pilotclone.pipeline.config.PipelineConfig`. A transfer stage would read
-``("aircraft", "transfer")``, take ``inputs=("demos", "dagger")`` and write ``transfer/``;
-adding ``"transfer"`` to the report's inputs makes the report follow it. The runner
-(:mod:`pilotclone.pipeline.runner`) needs no change: it stamps, skips and resumes any stage.
+Extension point: a stage is one :class:`Stage` entry in :data:`STAGES`, placed after the
+stages whose outputs it reads, with its settings a section of
+:class:`~pilotclone.pipeline.config.PipelineConfig` (as ``transfer`` reads ``[transfer]``,
+takes ``inputs=("dagger",)`` and writes ``transfer/``; the report lists it among its inputs).
+The runner (:mod:`pilotclone.pipeline.runner`) needs no change: it stamps, skips and resumes
+any stage.
 
 A stage's ``run`` receives a :class:`StageContext`: the run folder, the configuration,
 ``resume`` (True when an interrupted attempt of this stage, of the same configuration and
@@ -332,6 +333,44 @@ def run_robustness(ctx: StageContext) -> None:
     ctx.progress.update(len(cases), len(cases), "evaluations")
 
 
+def transfer_folder(target: str) -> str:
+    """The run folder's sub-folder of one transfer target (``transfer/jsbsim-f16-surface``)."""
+    return "transfer/" + target.strip().replace(":", "-")
+
+
+def run_transfer_stage(ctx: StageContext) -> None:
+    """``pilotclone transfer --policy RUN/dagger --target T --demos N --out
+    RUN/transfer/<T>`` for each target of ``[transfer]``."""
+    from pilotclone.learn.transfer import TransferConfig, run_transfer
+
+    c = ctx.config
+    t = c.transfer
+    for i, target in enumerate(t.targets):
+        ctx.progress.update(i, len(t.targets), "targets")
+        cfg = TransferConfig(
+            target=target,
+            n_demos=t.demos,
+            scaling=t.scaling,
+            epochs=t.epochs,
+            variants=tuple(t.variants),
+            eval_grids=tuple(t.grids),
+            eval_every=t.every,
+            seed=t.seed,
+        )
+        res = run_transfer(
+            ctx.path("dagger") / "checkpoints" / "best.pt",
+            ctx.path(transfer_folder(target)),
+            cfg,
+            progress=ctx.progress.message,
+        )
+        for row in res.rows:
+            cells = ", ".join(
+                f"{g} {row.get(g + '_success')}/{row.get(g + '_runs')}" for g in t.grids
+            )
+            ctx.progress.message(f"{target} variant {row.get('variant')}: {cells}")
+    ctx.progress.update(len(t.targets), len(t.targets), "targets")
+
+
 def run_report(ctx: StageContext) -> None:
     """``pilotclone report --run RUN``."""
     from pilotclone.report import build_report
@@ -361,7 +400,9 @@ STAGES: list[Stage] = [
           ("demos", "train", "critical"),
           _fixed("baselines"), run_baselines,
           enabled=lambda cfg: bool(cfg.baselines.methods), resumable=True),
-    # extension point: the transfer stage goes here (it reads demos and the final policy)
+    Stage("transfer", "transfer to other aircraft", ("transfer",), ("dagger",),
+          _fixed("transfer"), run_transfer_stage,
+          enabled=lambda cfg: bool(cfg.transfer.targets)),
     Stage("evaluate", "evaluation", ("aircraft", "evaluate"), ("dagger",),
           _fixed("evaluation"), run_evaluate),
     Stage("robustness", "robustness evaluation", ("aircraft", "robustness"),
@@ -369,7 +410,8 @@ STAGES: list[Stage] = [
           _fixed("robustness"), run_robustness,
           enabled=lambda cfg: bool(robustness_cases(cfg)), resumable=True),
     Stage("report", "report", ("report",),
-          ("demos", "train", "critical", "dagger", "baselines", "evaluate", "robustness"),
+          ("demos", "train", "critical", "dagger", "baselines", "transfer", "evaluate",
+           "robustness"),
           _fixed("report.html", "report_figures"), run_report),
 ]  # fmt: skip
 

@@ -443,6 +443,12 @@ def collect_run(
         if (d / "critical_error.json").is_file():
             found.append(("critical", d))
             return
+        if (d / "transfer.json").is_file():  # pilotclone transfer: each variant's evaluation
+            # (its target/ demonstrations are the target's, not this run's)
+            for sub in sorted(d.glob("variant-*")):
+                if (sub / "evaluation.json").is_file():
+                    found.append(("evaluation", sub))
+            return
         if (d / "evaluation.json").is_file():
             found.append(("evaluation", d))
             return
