@@ -6,8 +6,8 @@ The pilot is a tiny transfer (:func:`pilotclone.learn.transfer.run_transfer`, on
 demonstration, one epoch, from the untrained test policy of ``conftest.py``): it is trained
 for the right aircraft, so the server serves it, but it is not expected to fly the Split-S.
 What is checked is the recipe: every frame answered, no error reply, the first frame at the
-trim point, the example's own trim equal to pilotclone's adapter trim, and the flight equal
-to the adapter's in-process flight of the same pilot."""
+trim point, the example's own trim equal to pilotclone's adapter trim, the flight equal to
+the adapter's in-process flight of the same pilot, pacing and the Tacview file."""
 
 from __future__ import annotations
 
@@ -77,16 +77,19 @@ def test_the_examples_trim_is_pilotclones_adapter_trim() -> None:
 
 
 def test_jsbsim_flies_through_the_server_and_every_frame_is_answered(
-    transferred: Path, capsys: pytest.CaptureFixture[str]
+    transferred: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     from pilotclone.aircraft import get_aircraft
+    from pilotclone.interop.acmi import read_acmi
     from pilotclone.policy import load_checkpoint
     from pilotclone.policy.runtime import PolicyPilot
     from pilotclone.sim.rollout import rollout
 
     ex = _example()
     base = ["--policy", str(transferred), "--backend", "torch", "--json"]
-    rc = ex.main([*base, "--speed", "700", "--altitude", "14000", "--seconds", "3"])
+    acmi = tmp_path / "flight.acmi"
+    trim = ["--speed", "700", "--altitude", "14000"]
+    rc = ex.main([*base, *trim, "--seconds", "3", "--realtime", "--tacview", str(acmi)])
     out = capsys.readouterr().out
     assert rc == 0, out
     d = json.loads(out.strip().splitlines()[-1], parse_constant=pytest.fail)
@@ -99,6 +102,9 @@ def test_jsbsim_flies_through_the_server_and_every_frame_is_answered(
     assert abs(first[0] - 700.0) < 1.0 and abs(first[11] - 14000.0) < 10.0
     assert d["trim"]["pn"] == d["trim"]["pe"] == 0.0
     assert d["split_s"] is not None and isinstance(d["split_s"]["success"], bool)
+    assert d["wall_s"] >= 3.0 and isinstance(d["deadline_misses"], int)  # paced
+    rec = read_acmi(acmi)
+    assert len(rec.frame_times) == 76 and rec.frame_times[-1] == pytest.approx(3.0)
 
     # the same pilot flown in-process on pilotclone's adapter flies the same flight
     ac = get_aircraft("jsbsim:f16:surface")
