@@ -38,6 +38,7 @@ import torch
 
 from pilotclone.aircraft.base import ControlLimits
 from pilotclone.atomic import write_text_atomic
+from pilotclone.data.demos import load_manifest
 from pilotclone.data.features import feature_names, scaler_ranges
 from pilotclone.data.files import content_hash
 from pilotclone.data.windows import (
@@ -57,6 +58,7 @@ from pilotclone.policy.checkpoint import (
     read_blob,
     save_checkpoint,
 )
+from pilotclone.policy.context import demos_context
 from pilotclone.policy.model import CompositeLSTMAutoencoder, PolicyConfig
 
 
@@ -144,6 +146,7 @@ def train(
     stop_after_epochs: int | None = None,
     progress: Callable[[int, int, dict], None] | None = None,
     score: Callable[[PolicyCheckpoint], float] | None = None,
+    context: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train on the demonstrations in ``data_dir`` (plus aggregated DAgger ``rounds``: round
     files whose ``train_mask`` samples are targets); write the run folder ``out``.
@@ -159,6 +162,10 @@ def train(
     pilot's closed-loop success on the training grid, because the validation MSE does not rank
     closed-loop flights); a tie goes to the lower validation loss. Early stopping still
     watches the validation loss.
+
+    Every checkpoint saved records ``context``, the flight context the policy learns
+    (default: the demonstrations' own, from their manifest:
+    :func:`~pilotclone.policy.context.demos_context`), and its aircraft.
     """
     t_start = time.perf_counter()
     out = Path(out)
@@ -166,6 +173,8 @@ def train(
     if init is not None:
         _check_init(init, config)
     demos = load_runs(data_dir, config.feature_set, limits)
+    if context is None:
+        context = demos_context(load_manifest(data_dir)["spec"])
     excluded = 0
     if not config.include_failed:
         excluded = int((~demos.success).sum())
@@ -331,7 +340,9 @@ def train(
             feature_names(config.feature_set),
             scaler,
             {k: v.clone() for k, v in model.state_dict().items()},
+            aircraft=str(context["aircraft"]),
             training={**training_meta, "epoch": epoch},
+            context=dict(context),
         )
         if score is not None:
             rec["score"] = float(score(ck))
