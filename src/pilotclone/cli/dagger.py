@@ -10,7 +10,7 @@ import typer
 from pilotclone import strictjson
 from pilotclone.cli.demos import ExecutorName, RayAddress, open_executor
 from pilotclone.cli.errors import user_errors
-from pilotclone.cli.options import Aircraft, AsJson, Seed, Workers, Xcg
+from pilotclone.cli.options import Aircraft, AllowContextMismatch, AsJson, Seed, Workers, Xcg
 
 
 @user_errors()
@@ -116,8 +116,12 @@ def dagger(
     xcg: Xcg = 0.35,
     seed: Seed = 0,
     resume: Annotated[bool, typer.Option(help="Continue the loop in OUT.")] = False,
+    allow_context_mismatch: AllowContextMismatch = False,
 ) -> None:
-    """Limit-DAgger (and classic DAgger / DART): fly, aggregate, retrain, evaluate."""
+    """Limit-DAgger (and classic DAgger / DART): fly, aggregate, retrain, evaluate. The
+    starting policy is refused on another aircraft, xcg, sample period, control mode or
+    expert (the loop's labels are the NDI expert's) than it was trained in, unless
+    --allow-context-mismatch."""
     from pilotclone.data.demos import load_manifest
     from pilotclone.learn.critical import read_critical_error
     from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
@@ -130,7 +134,17 @@ def dagger(
         )
     if critical is not None:
         limit = read_critical_error(critical, aircraft=aircraft, maneuver="split-s").limit_dps
-    load_checkpoint(policy)  # a clear error before any flying: missing, damaged or unsafe
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.policy.context import check_policy_context
+
+    # a clear error before any flying: missing, damaged or unsafe, or of another context
+    check_policy_context(
+        load_checkpoint(policy),
+        get_aircraft(aircraft, xcg=xcg),
+        allow_mismatch=allow_context_mismatch,
+        expert="ndi",  # the loop's expert (learn.dagger.fly_round) labels the rounds
+        where=policy,
+    )
     load_manifest(demos)
     cfg = DaggerConfig(
         method=method,

@@ -18,6 +18,7 @@ from pilotclone.cli.demos import (
 from pilotclone.cli.errors import user_errors
 from pilotclone.cli.options import (
     Aircraft,
+    AllowContextMismatch,
     AltitudesEvaluate,
     AsJson,
     ExpertModeEvaluate,
@@ -68,9 +69,12 @@ def evaluate(
     workers: Workers = 1,
     executor: ExecutorName = "local",
     ray_address: RayAddress = None,
+    allow_context_mismatch: AllowContextMismatch = False,
 ) -> None:
     """Fly a pilot at trim points and print the maneuver verdicts (and, for a learned
-    policy, its distance to the expert from the same points)."""
+    policy, its distance to the expert from the same points). A policy is refused on another
+    aircraft, xcg, sample period or control mode than it was trained in, unless
+    --allow-context-mismatch (a --disturbance is not a context change)."""
     dist = None
     chosen = _chosen_executor(executor, workers, ray_address)
     if disturbance is not None:
@@ -91,16 +95,15 @@ def evaluate(
                 "--expert chooses the expert flown with --pilot expert; a --policy is compared "
                 "with the aircraft's expert (NDI where it has equations of motion, else INDI)"
             )
+        args = (policy, aircraft, xcg, grid, speeds, altitudes, save, as_json)
         if dist is not None:
-            evaluate_policy(
-                policy, aircraft, xcg, grid, speeds, altitudes, save, as_json, disturbance=dist
-            )
+            evaluate_policy(*args, disturbance=dist, allow_context_mismatch=allow_context_mismatch)
             return
         with _opened(chosen) as ex:
-            evaluate_policy(
-                policy, aircraft, xcg, grid, speeds, altitudes, save, as_json, executor=ex
-            )
+            evaluate_policy(*args, executor=ex, allow_context_mismatch=allow_context_mismatch)
         return
+    if allow_context_mismatch:
+        raise ValueError("--allow-context-mismatch is for --policy: the expert has no context")
     from pilotclone.data.demos import write_demos
     from pilotclone.data.expert_demos import spec_expert, with_expert
     from pilotclone.evaluate.runs import expert_demo_spec
@@ -153,10 +156,11 @@ def evaluate_policy(
     as_json: bool,
     executor: Executor | None = None,
     disturbance: Disturbances | None = None,
+    allow_context_mismatch: bool = False,
 ) -> None:
     """``evaluate --policy``: the policy against the expert on the grids asked for (by
     default the training grid and the held-out one); with ``executor``, each grid's points in
-    chunks on it; with ``disturbance``, both flown in it
+    chunks on it; with ``disturbance``, both flown in it; its flight context checked first
     (:func:`pilotclone.evaluate.runs.evaluate_policy_grids`)."""
     from pilotclone.evaluate.runs import evaluate_policy_grids, policy_point_sets
     from pilotclone.evaluate.summary import format_policy_summary
@@ -173,6 +177,7 @@ def evaluate_policy(
         save=save,
         executor=executor,
         disturbance=disturbance,
+        allow_context_mismatch=allow_context_mismatch,
     )
     text = format_policy_summary(report)
     if disturbance is not None:

@@ -9,7 +9,7 @@ import typer
 
 from pilotclone import strictjson
 from pilotclone.cli.errors import user_errors
-from pilotclone.cli.options import Aircraft, AsJson, Xcg
+from pilotclone.cli.options import Aircraft, AllowContextMismatch, AsJson, Xcg
 
 #: Where the flat-earth run is laid on the earth unless told (over the sea west of KSFO).
 DEFAULT_ORIGIN = "37.5,-123.0"
@@ -44,13 +44,29 @@ def fly(
     ] = None,
     origin: Origin = DEFAULT_ORIGIN,
     as_json: AsJson = False,
+    allow_context_mismatch: AllowContextMismatch = False,
 ) -> None:
-    """Fly one Split-S from a trim point, optionally in real time, to FlightGear and Tacview."""
+    """Fly one Split-S from a trim point, optionally in real time, to FlightGear and Tacview.
+    A policy is refused on another aircraft, xcg, sample period or control mode than it was
+    trained in, unless --allow-context-mismatch."""
     from pilotclone.interop.geodetic import GeoOrigin
     from pilotclone.interop.realtime import fly_split_s
 
     if policy is None and pilot != "expert":
         raise ValueError(f"unknown pilot {pilot!r}; valid: expert, or --policy CKPT")
+    if policy is not None:  # checked before anything starts (fly_split_s loads it again)
+        from pilotclone.aircraft import get_aircraft
+        from pilotclone.policy.context import check_policy_context
+        from pilotclone.policy.runtime import load_policy
+
+        check_policy_context(
+            load_policy(policy),
+            get_aircraft(aircraft, xcg=xcg),
+            allow_mismatch=allow_context_mismatch,
+            where=policy,
+        )
+    elif allow_context_mismatch:
+        raise ValueError("--allow-context-mismatch is for --policy: the expert has no context")
     rep = fly_split_s(
         policy=policy,
         aircraft=aircraft,

@@ -28,6 +28,14 @@ ExpertMode = Annotated[str, typer.Option(help="guided (attitude feedback) or rep
 ExpertModeEvaluate = Annotated[str, typer.Option(help="Expert mode: guided or replay.")]
 Rates = Annotated[Path | None, typer.Option(help="Replay rate CSV: time_s,p_dps,q_dps,r_dps.")]
 RatesEvaluate = Annotated[Path | None, typer.Option(help="Replay rate CSV.")]
+AllowContextMismatch = Annotated[
+    bool,
+    typer.Option(
+        "--allow-context-mismatch",
+        help="Fly the policy even where its recorded flight context (aircraft, xcg, sample "
+        "period, control mode, expert) differs from the one asked (the differences are warned).",
+    ),
+]
 
 # --- trim points: a named grid, or speeds x altitudes (pilotclone.sim.grids.resolve_points) ---
 

@@ -11,12 +11,13 @@ from __future__ import annotations
 import ipaddress
 import logging
 import signal
+import warnings
 from typing import Annotated
 
 import typer
 
 from pilotclone.cli.errors import user_errors
-from pilotclone.cli.options import Policy, Xcg
+from pilotclone.cli.options import AllowContextMismatch, Policy, Xcg
 from pilotclone.errors import UnknownNameError
 
 PILOTS = ("policy", "expert")
@@ -63,10 +64,14 @@ def serve(
     ] = "auto",
     threads: Annotated[int, typer.Option(help="Threads of the learned pilot's network.")] = 1,
     verbose: Annotated[bool, typer.Option(help="Log every error reply.")] = False,
+    allow_context_mismatch: AllowContextMismatch = False,
 ) -> None:
     """Serve the learned pilot (or the expert) to an external simulator over UDP: one frame
-    (time, states, applied controls) in, the pilot's commands out. Ctrl-C stops."""
+    (time, states, applied controls) in, the pilot's commands out. Ctrl-C stops. A policy is
+    refused on another aircraft, xcg, sample period or control mode than it was trained in,
+    unless --allow-context-mismatch."""
     from pilotclone.aircraft.registry import get_aircraft
+    from pilotclone.policy.context import FlightContextWarning
     from pilotclone.serve.server import (
         BACKENDS,
         PilotServer,
@@ -77,6 +82,7 @@ def serve(
     )
     from pilotclone.serve.wire import VERSION
 
+    caught: list[warnings.WarningMessage] = []
     if pilot not in PILOTS:
         raise UnknownNameError("pilot", pilot, PILOTS)
     if backend not in BACKENDS:
@@ -87,14 +93,25 @@ def serve(
                 "--pilot policy needs --policy CKPT (a checkpoint, a training run folder or an "
                 "exported .onnx model); --pilot expert needs none"
             )
-        loaded = load_served_policy(
-            policy, backend, aircraft=aircraft, say=lambda m: typer.echo(m, err=True)
-        )
+        # the flight context's warnings are printed after the banner (its first line is
+        # where a client reads the address)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FlightContextWarning)
+            loaded = load_served_policy(
+                policy,
+                backend,
+                aircraft=aircraft,
+                say=lambda m: typer.echo(m, err=True),
+                xcg=xcg,
+                allow_context_mismatch=allow_context_mismatch,
+            )
         ac = get_aircraft(aircraft or loaded.aircraft, xcg=xcg)
         spec = policy_spec(loaded, ac, threads=threads)
     else:
         if policy is not None:
             raise ServerError("--policy is for --pilot policy; --pilot expert flies no policy")
+        if allow_context_mismatch:
+            raise ServerError("--allow-context-mismatch is for --pilot policy")
         if backend != "auto":
             raise ServerError("--backend is for --pilot policy; the expert runs no network")
         spec = expert_spec(get_aircraft(aircraft or "f16", xcg=xcg))
@@ -117,6 +134,8 @@ def serve(
         f"version {VERSION}, docs/wire-format.md); Ctrl-C stops",
         err=True,
     )
+    for w in caught:
+        typer.echo(f"warning: {w.message}", err=True)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a service manager's stop
     try:
         server.serve_forever()

@@ -110,6 +110,7 @@ def evaluate_policy_grids(
     save: str | Path | None = None,
     executor: Any = None,
     disturbance: Any = None,
+    allow_context_mismatch: bool = False,
 ) -> dict[str, Any]:
     """Fly the policy ``ckpt`` and the expert from every set of trim points
     (:func:`~pilotclone.evaluate.closed_loop.evaluate_policy`); the report as a JSON-ready
@@ -127,14 +128,27 @@ def evaluate_policy_grids(
     (:class:`~pilotclone.sim.disturbances.Disturbances`) flies policy and expert in it (one
     batch per grid: its draws are made per batch, so not with an executor) and the report
     says which.
+
+    Before anything is flown the policy's flight context is checked on the nominal aircraft
+    (:func:`~pilotclone.policy.context.check_policy_context`): a mismatch raises
+    :class:`~pilotclone.policy.context.FlightContextError` unless
+    ``allow_context_mismatch`` (the report then lists ``context_differences``). A disturbance
+    is not a context change: it perturbs the plant of the aircraft asked for, on purpose.
     """
     # torch and matplotlib only when a policy is flown
     from pilotclone.data.files import write_trajectory
     from pilotclone.evaluate.closed_loop import evaluate_policy, open_loop_test_mse
     from pilotclone.evaluate.plots import plot_policy_vs_expert
+    from pilotclone.policy.context import check_policy_context
 
     if executor is not None and disturbance is not None:
         raise ValueError("a disturbed evaluation flies each grid in one batch, not on an executor")
+    diff = check_policy_context(
+        ckpt,
+        get_aircraft(aircraft, xcg=xcg),
+        allow_mismatch=allow_context_mismatch,
+        where=policy_path,
+    )
     if executor is not None:
         from pilotclone.executors.evaluation import evaluate_policy_on
 
@@ -153,6 +167,8 @@ def evaluate_policy_grids(
         "open_loop_test_mse": open_loop_test_mse(run_dir),
         "grids": {},
     }
+    if diff:
+        report["context_differences"] = diff
     if disturbance is not None:
         report["disturbance"] = disturbance.describe()
     out = None if save is None else Path(save)

@@ -167,6 +167,8 @@ def load_served_policy(
     *,
     aircraft: str | None = None,
     say: Callable[[str], None] | None = None,
+    xcg: float | None = None,
+    allow_context_mismatch: bool = False,
 ) -> Any:
     """The policy of ``path`` as the server flies it on ``backend`` (:data:`BACKENDS`): an
     :class:`~pilotclone.policy.onnx.OnnxPolicy` (onnxruntime) or a
@@ -178,8 +180,18 @@ def load_served_policy(
     :data:`~pilotclone.policy.onnx.PARITY_ATOL`. With ``auto``, a missing onnxruntime or a
     failed export falls back to torch (said through ``say``); with ``onnxruntime`` it is an
     error. ``aircraft``: the aircraft it will fly, refused (before any export) when the
-    policy was trained for another. ``say`` gets one-line progress messages."""
+    policy was trained for another; with ``xcg`` too, the policy's whole flight context is
+    checked on ``get_aircraft(aircraft or the policy's, xcg=xcg)`` before any export
+    (:func:`~pilotclone.policy.context.check_policy_context`). ``allow_context_mismatch``
+    serves it anyway, warning. ``say`` gets one-line progress messages."""
     from pilotclone.errors import UnknownNameError
+    from pilotclone.policy.context import (
+        ALLOW_OPTION,
+        FlightContextError,
+        check_policy_context,
+        context_of,
+        same_aircraft,
+    )
     from pilotclone.policy.runtime import ONNX_SUFFIX, load_policy
 
     say = say or (lambda msg: None)
@@ -190,8 +202,20 @@ def load_served_policy(
     if backend == "torch" and is_onnx:
         raise ServerError(f"{path}: an exported ONNX model runs on onnxruntime, not torch")
     loaded = load_policy(path)
-    if aircraft is not None and aircraft.strip().lower() != loaded.aircraft:
-        raise ServerError(f"{path}: a policy for {loaded.aircraft!r}, not for {aircraft!r}")
+    if (
+        aircraft is not None
+        and not allow_context_mismatch
+        and not same_aircraft(aircraft, context_of(loaded)["aircraft"])
+    ):
+        raise FlightContextError(
+            f"{path}: a policy for {context_of(loaded)['aircraft']!r}, not for {aircraft!r}; "
+            f"transfer it (`pilotclone transfer`) or pass {ALLOW_OPTION} to serve it anyway"
+        )
+    if xcg is not None:
+        from pilotclone.aircraft import get_aircraft
+
+        ac = get_aircraft(aircraft or loaded.aircraft, xcg=xcg)
+        check_policy_context(loaded, ac, allow_mismatch=allow_context_mismatch, where=path)
     if backend == "torch" or is_onnx:
         return loaded
     missing = _onnx_available()
