@@ -40,9 +40,17 @@ QUICK = (
     "bench envs",
     "bench jsbsim",
 )
-SLOW = ("bench sim", "bench demos", "bench policy", "bench dagger", "bench server")
-#: run in tests/executors/test_bench_executors.py (needs Ray, starts its own)
-ELSEWHERE = ("bench executors",)
+SLOW = (
+    "bench sim",
+    "bench demos",
+    "bench policy",
+    "bench dagger",
+    "bench server",
+    "bench transfer",
+)
+#: run elsewhere: tests/executors/test_bench_executors.py (needs Ray, starts its own);
+#: tests/learn/test_transfer.py (need JSBSim), each parsed strictly there
+ELSEWHERE = ("bench executors", "transfer", "compare-models")
 
 
 def _strict(text: str):
@@ -186,3 +194,5 @@ def test_benchmarks(policy_file: Path, small_demos: Path) -> None:
     dg = _run(["bench", "dagger", "--policy", str(policy_file), "--demos", str(small_demos)])
     assert dg["runs"] == 56
     assert _run(["bench", "server", "--policy", str(policy_file), "--seconds", "1"])
+    pytest.importorskip("jsbsim")
+    assert _run(["bench", "transfer", "--policy", str(policy_file), "--demos", "1"])

@@ -31,6 +31,11 @@ from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint, save
 from pilotclone.policy.context import FlightContextError, check_flight_context, flight_context
 from pilotclone.policy.model import CompositeLSTMAutoencoder
 
+
+def _no_constant(name: str):
+    raise AssertionError(f"not strict JSON: {name}")
+
+
 NET = PolicyConfig(feature_set="dcm20", window=10, hidden=8, pred_hidden=8, seed=3)
 
 
@@ -157,7 +162,7 @@ def test_compare_models_cli_on_jsbsim() -> None:
     r = CliRunner().invoke(app, ["compare-models", "--aircraft", "f16,jsbsim:f16:surface",
                                  "--speeds", "750", "--altitudes", "15000", "--json"])  # fmt: skip
     assert r.exit_code == 0, r.output
-    t = json.loads(r.output)
+    t = json.loads(r.output, parse_constant=_no_constant)  # strict JSON
     nat, jsb = (t["aircraft"][n]["rows"][0] for n in ("f16", "jsbsim:f16:surface"))
     assert t["aircraft"]["jsbsim:f16:surface"]["expert"] == "indi"
     for row in (nat, jsb):
@@ -173,8 +178,10 @@ def test_tiny_transfer_to_jsbsim_f16(source: Path, tmp_path: Path) -> None:
     r = CliRunner().invoke(app, ["transfer", "--policy", str(source), "--out", str(tmp_path / "t"),
                                  "--demos", "1", "--epochs", "1", "--full-epochs", "1",
                                  "--scratch-epochs", "1", "--variants", "a,c", "--grids",
-                                 "thesis56", "--every", "28", "--no-figures"])  # fmt: skip
+                                 "thesis56", "--every", "28", "--no-figures",
+                                 "--json"])  # fmt: skip
     assert r.exit_code == 0, r.output
+    json.loads(r.stdout, parse_constant=_no_constant)  # strict JSON
     ck = load_checkpoint(tmp_path / "t")
     assert ck.context["aircraft"] == "jsbsim:f16:surface" and ck.context["expert"] == "indi"
     r = CliRunner().invoke(app, ["transfer", "--policy", str(source), "--out", str(tmp_path / "u"),
