@@ -15,8 +15,8 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e ".[dev,ray]"
 	touch $(STAMP)
 
-# demonstrations -> behaviour cloning -> critical error -> 3 Limit-DAgger iterations -> evaluation
-# -> robustness -> report (runs/default/report.html); up-to-date stages are skipped, an
+# demonstrations -> behaviour cloning -> critical error -> 3 Limit-DAgger iterations -> transfer
+# -> evaluation -> robustness -> report (runs/default/report.html); up-to-date stages are skipped, an
 # interrupted one continues (docs/pipeline.md). RUN_OPTS: more options, e.g. "--set KEY=VALUE".
 run: $(STAMP)
 	$(BIN)/pilotclone run --profile quick --out runs/default --resume \
