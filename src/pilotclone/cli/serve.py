@@ -137,12 +137,15 @@ def serve(
     for w in caught:
         typer.echo(f"warning: {w.message}", err=True)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a service manager's stop
+    # Ctrl-C stops it even when started with SIGINT ignored (a shell's background job)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         server.serve_forever()
     except KeyboardInterrupt:
         pass
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
         server.stop()
     c = server.counters()
     errors = {k[len("error_") :]: v for k, v in c.items() if k.startswith("error_") and v}
