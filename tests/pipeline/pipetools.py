@@ -4,16 +4,20 @@ reference run."""
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
-from typing import Any
 
-from failinject import ENV, PNG_END, TEMPORARY, Run, finish, metrics, same_checkpoint
+from failinject import (
+    ENV,
+    Run,
+    finish,
+    metrics,
+    plain_json,
+    same_checkpoint,
+)
 
 KILLRUN = Path(__file__).with_name("killrun.py")
 TINY = Path(__file__).with_name("tiny.toml")
@@ -69,38 +73,6 @@ def middle_point(stage: str, names: list[str]) -> str:
     return f"{stage}.started.json|after:{names[i]}:{k}"
 
 
-def assert_whole(folder: Path) -> None:
-    """Every file under ``folder`` is an atomic temporary or whole: what its reader accepts
-    (the reliability suite's check, plus the run's TOML and the report's HTML)."""
-    from pilotclone.data.files import read_trajectory_table
-    from pilotclone.policy.checkpoint import read_blob
-
-    for p in sorted(folder.rglob("*")):
-        if p.is_dir():
-            continue
-        if p.name.startswith("."):
-            assert TEMPORARY.match(p.name), f"{p}: a hidden file that is no atomic temporary"
-            continue
-        data = p.read_bytes()
-        if p.suffix == ".json":
-            json.loads(data)
-        elif p.suffix == ".jsonl":
-            for line in data.decode().splitlines():
-                json.loads(line)
-        elif p.suffix == ".parquet":
-            read_trajectory_table(p)
-        elif p.suffix == ".pt":
-            read_blob(p)
-        elif p.suffix == ".png":
-            assert data.startswith(b"\x89PNG") and data.endswith(PNG_END), f"{p}: cut PNG"
-        elif p.suffix == ".toml":
-            tomllib.loads(data.decode())
-        elif p.suffix == ".html":
-            assert data.rstrip().endswith(b"</html>"), f"{p}: cut HTML"
-        else:
-            raise AssertionError(f"{p}: a file the suite does not know")
-
-
 def files(folder: Path) -> list[str]:
     """The files of a run folder, less atomic temporaries, by relative path."""
     return sorted(
@@ -108,20 +80,6 @@ def files(folder: Path) -> list[str]:
         for p in folder.rglob("*")
         if p.is_file() and not p.name.startswith(".")
     )
-
-
-def _plain(path: Path, out: Path, ref: Path) -> Any:
-    """A JSON file less its timings, with the folder ``out`` read as ``ref``."""
-    text = path.read_text().replace(str(out), str(ref))
-
-    def drop(o: Any) -> Any:
-        if isinstance(o, dict):
-            return {k: drop(v) for k, v in o.items() if not k.startswith("seconds")}
-        if isinstance(o, list):
-            return [drop(v) for v in o]
-        return o
-
-    return drop(json.loads(text))
 
 
 #: records that hold times or hashes of files holding times
@@ -138,7 +96,7 @@ def assert_same_results(out: Path, ref: Path) -> None:
         if rel.startswith(TIMED) or rel.endswith(".png"):
             continue  # figures: drawn from the data compared here
         if rel.endswith(".json"):
-            assert _plain(a, out, ref) == _plain(b, ref, ref), rel
+            assert plain_json(a, out, ref) == plain_json(b, ref, ref), rel
         elif rel.endswith(".jsonl"):
             assert metrics(a.parent) == metrics(b.parent), rel
         elif rel.endswith(".pt"):

@@ -8,10 +8,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from failinject import ok
+from failinject import assert_whole, ok
 from pipetools import (
     assert_same_results,
-    assert_whole,
     middle_point,
     run,
     run_args,

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -150,7 +151,8 @@ def points(names: list[str]) -> list[str]:
 def assert_whole(folder: Path) -> None:
     """Every file under ``folder`` is a temporary of an atomic write or whole: JSON that
     parses, JSON lines that parse, a Parquet file or checkpoint that its reader accepts, a PNG
-    with its end chunk. Anything else is a half-written file a reader could meet."""
+    with its end chunk, TOML that parses, HTML with its closing tag (``pilotclone run``'s
+    config and report). Anything else is a half-written file a reader could meet."""
     from pilotclone.data.files import read_trajectory_table
     from pilotclone.policy.checkpoint import read_blob
 
@@ -172,8 +174,27 @@ def assert_whole(folder: Path) -> None:
             read_blob(p)
         elif p.suffix == ".png":
             assert data.startswith(b"\x89PNG") and data.endswith(PNG_END), f"{p}: cut PNG"
+        elif p.suffix == ".toml":
+            tomllib.loads(data.decode())
+        elif p.suffix == ".html":
+            assert data.rstrip().endswith(b"</html>"), f"{p}: cut HTML"
         else:
             raise AssertionError(f"{p}: a file the suite does not know")
+
+
+def plain_json(path: Path, out: Path, ref: Path) -> Any:
+    """A JSON file less its timings (keys starting ``seconds``), with the folder ``out`` read
+    as ``ref``: what an interrupted-and-resumed run must equal an uninterrupted one in."""
+    text = path.read_text().replace(str(out), str(ref))
+
+    def drop(o: Any) -> Any:
+        if isinstance(o, dict):
+            return {k: drop(v) for k, v in o.items() if not k.startswith("seconds")}
+        if isinstance(o, list):
+            return [drop(v) for v in o]
+        return o
+
+    return drop(json.loads(text))
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:

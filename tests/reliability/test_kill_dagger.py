@@ -5,13 +5,20 @@ summary and final policy as the uninterrupted loop."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
-from failinject import Ref, assert_whole, metrics, ok, points, run, same_checkpoint
+from failinject import (
+    Ref,
+    assert_whole,
+    metrics,
+    ok,
+    plain_json,
+    points,
+    run,
+    same_checkpoint,
+)
 
 from pilotclone.learn.dagger import round_complete
 
@@ -19,20 +26,6 @@ from pilotclone.learn.dagger import round_complete
 def _dagger(out: Path, policy: Path, demos: Path) -> list[str]:
     args = ["dagger", str(out), str(policy), str(demos)]
     return [*args, "--resume"] if (out / "dagger.json").is_file() else args
-
-
-def _plain(path: Path, out: Path, ref: Path) -> Any:
-    """A JSON file less its timings, with the folder ``out`` read as ``ref``."""
-    text = path.read_text().replace(str(out), str(ref))
-
-    def drop(o: Any) -> Any:
-        if isinstance(o, dict):
-            return {k: drop(v) for k, v in o.items() if not k.startswith("seconds")}
-        if isinstance(o, list):
-            return [drop(v) for v in o]
-        return o
-
-    return drop(json.loads(text))
 
 
 def check_left_over(out: Path, ref: Path) -> None:
@@ -63,7 +56,7 @@ def check_same_loop(out: Path, ref: Path) -> None:
         "summary.json",
         "final.json",
     ):
-        assert _plain(out / rel, out, ref) == _plain(ref / rel, ref, ref), rel
+        assert plain_json(out / rel, out, ref) == plain_json(ref / rel, ref, ref), rel
     train = ("iter-1/train/checkpoints/best.pt", "iter-1/train/checkpoints/last.pt")
     for rel in (*train, "checkpoints/best.pt"):
         same_checkpoint(out / rel, ref / rel, paths=(str(out), str(ref)))
