@@ -163,6 +163,8 @@ META_CASES = {
         lambda m: m.update(features=[*m["features"][:-1], "mach"]),
         r"trained on features .*'mach'",
     ),
+    "members type": (_set("members", 0), "'members' is 0, expected an integer >= 1"),
+    "members vs weights": (_set("members", 2), "the weights do not fit the config"),
     "weights vs config": (
         lambda m: m["config"].update(hidden=9),
         "the weights do not fit the config",

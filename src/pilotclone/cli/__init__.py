@@ -4,7 +4,7 @@ One module per command group — :mod:`~pilotclone.cli.sim` (``trim``, ``simulat
 :mod:`~pilotclone.cli.demos` (``demos``, ``plot demos``), :mod:`~pilotclone.cli.train`,
 :mod:`~pilotclone.cli.evaluate`, :mod:`~pilotclone.cli.dagger` (``critical-error``, ``dagger``),
 :mod:`~pilotclone.cli.bench` (``bench sim|demos|policy``),
-:mod:`~pilotclone.cli.checkpoint` (``convert-checkpoint``), :mod:`~pilotclone.cli.fly`
+:mod:`~pilotclone.cli.checkpoint` (``convert-checkpoint``, ``ensemble``), :mod:`~pilotclone.cli.fly`
 (``fly``), :mod:`~pilotclone.cli.interop` (``export-acmi``), :mod:`~pilotclone.cli.report`
 (``report``) — with the option types they share
 in :mod:`~pilotclone.cli.options` and the one error handler in :mod:`~pilotclone.cli.errors`.
@@ -48,6 +48,7 @@ app.command()(evaluate.evaluate)
 app.command("critical-error")(dagger.critical_error)
 app.command()(dagger.dagger)
 app.command("convert-checkpoint")(checkpoint.convert_checkpoint)
+app.command()(checkpoint.ensemble)
 app.command()(serve_cli.serve)
 app.command()(fly_cli.fly)
 app.command("export-acmi")(interop_cli.export_acmi)

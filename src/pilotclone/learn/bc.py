@@ -418,6 +418,11 @@ def _keys(runs: Runs) -> list[list[int]]:
 
 def _check_init(init: PolicyCheckpoint, config: PolicyConfig) -> None:
     """A warm start needs the same network and features."""
+    if init.members != 1:
+        raise TrainingError(
+            f"cannot warm-start from an ensemble of {init.members} networks: training "
+            "continues one network; warm-start from one of its members"
+        )
     a, b = init.config.to_dict(), config.to_dict()
     keys = ("feature_set", "window", "hidden", "encoder_layers", "pred_hidden", "pred_layers")
     diff = {k: (a.get(k), b.get(k)) for k in keys if a.get(k) != b.get(k)}

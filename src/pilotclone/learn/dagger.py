@@ -422,6 +422,12 @@ def run_dagger(
             f"{spec.get('xcg')}, the loop flies {aircraft!r} at xcg {xcg}"
         )
     start = load_checkpoint(policy)
+    if start.members != 1 and cfg.warm_start:
+        raise DaggerError(
+            f"{policy}: an ensemble of {start.members} networks; the loop warm-starts one "
+            "network from the policy it starts with: start from behaviour cloning (or one "
+            "member), or retrain from scratch (--from-scratch)"
+        )
     request = {
         "config": cfg.to_dict(),
         "policy": str(policy),

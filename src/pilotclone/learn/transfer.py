@@ -392,6 +392,11 @@ def run_transfer(
     say = progress or (lambda _m: None)
     out = Path(out)
     source = load_checkpoint(policy)
+    if source.members != 1:
+        raise TransferError(
+            f"{policy}: an ensemble of {source.members} networks; transfer fine-tunes one "
+            "network: transfer each member (its DAgger loop's best.pt) instead"
+        )
     ac = aircraft if aircraft is not None else get_aircraft(cfg.target, xcg=cfg.xcg)
     check_controls(source, ac)
     expert = target_expert(ac, cfg.expert)

@@ -6,8 +6,13 @@ is JSON in the header metadata, under the single key ``"pilotclone"``::
 
     {"kind": "pilotclone-policy", "format_version": 2, "data_schema_version": ...,
      "config": {PolicyConfig}, "features": [...], "scaler": {"low": [...], "high": [...]},
-     "aircraft": "f16", "context": {...}, "training": {...},
+     "aircraft": "f16", "context": {...}, "training": {...}, "members": 1,
      "weights": [state_dict names, in order], "extra": {...}}
+
+``members`` is the number of networks the file flies as one (``pilotclone ensemble``): 1 for a
+trained policy; N >= 2 for an ensemble (:class:`~pilotclone.policy.model.PolicyEnsemble`),
+whose weights are named ``members.I.NAME`` and whose ``config`` is its first member's. A file
+without the key (written before ensembles) holds one network.
 
 ``context`` is an open dictionary for the flight context the policy was trained in. ``extra``
 holds what a caller adds (the training-resume state of ``last.pt``: optimiser state, RNG
@@ -57,7 +62,7 @@ from pilotclone.data.features import FEATURE_SETS
 from pilotclone.data.files import SCHEMA_VERSION as DATA_SCHEMA_VERSION
 from pilotclone.data.windows import MinMaxScaler
 from pilotclone.errors import PilotcloneError
-from pilotclone.policy.model import CompositeLSTMAutoencoder, PolicyConfig
+from pilotclone.policy.model import PolicyConfig, build_model
 
 FORMAT_VERSION = 2
 """Version of the on-disk checkpoint format; version 1 was a pickle (``torch.save``)."""
@@ -81,6 +86,7 @@ _RESERVED = frozenset(
         "context",
         "training",
         "weights",
+        "members",
         "extra",
         "state_dict",
         "_path",
@@ -120,10 +126,13 @@ class PolicyCheckpoint:
     aircraft: str = "f16"
     training: dict[str, Any] = field(default_factory=dict)
     context: dict[str, Any] = field(default_factory=dict)
+    #: networks flown as one (1: a trained policy; >= 2: an ensemble)
+    members: int = 1
 
-    def build(self) -> CompositeLSTMAutoencoder:
-        """The model with these weights, in eval mode."""
-        model = CompositeLSTMAutoencoder(len(self.features), self.config)
+    def build(self):
+        """The model with these weights, in eval mode: a ``CompositeLSTMAutoencoder``, or a
+        ``PolicyEnsemble`` when the file holds several members."""
+        model = build_model(len(self.features), self.config, self.members)
         model.load_state_dict(self.state_dict)
         model.eval()
         return model
@@ -220,6 +229,7 @@ def save_checkpoint(ckpt: PolicyCheckpoint, path: str | Path, extra: dict | None
         "aircraft": ckpt.aircraft,
         "context": _encode(dict(ckpt.context), extra_tensors, "context"),
         "training": _encode(dict(ckpt.training), extra_tensors, "training"),
+        "members": ckpt.members,
         "weights": names,
         "extra": _encode(extra, extra_tensors, "extra"),
     }
@@ -409,6 +419,11 @@ def _check_meta(path: Path, meta: Any) -> None:
                 f"{path}: checkpoint metadata {k!r} is a {type(meta[k]).__name__}, "
                 f"expected a {t.__name__}"
             )
+    members = meta.get("members", 1)
+    if not (isinstance(members, int) and not isinstance(members, bool) and members >= 1):
+        raise CheckpointError(
+            f"{path}: checkpoint metadata 'members' is {members!r}, expected an integer >= 1"
+        )
     for k in ("features", "weights"):
         if not all(isinstance(x, str) for x in meta[k]):
             raise CheckpointError(f"{path}: checkpoint metadata {k!r} is not a list of names")
@@ -511,8 +526,9 @@ def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> Poli
             f"{where}: trained on features {list(feats)}; this pilotclone's "
             f"{config.feature_set!r} is {list(current) if current else 'unknown'}"
         )
+    members = blob.get("members", 1)
     try:
-        CompositeLSTMAutoencoder(len(feats), config).load_state_dict(blob["state_dict"])
+        build_model(len(feats), config, members).load_state_dict(blob["state_dict"])
     except RuntimeError as e:
         raise CheckpointError(f"{where}: the weights do not fit the config ({e})") from None
     _check_content(Path(where), meta, data)
@@ -524,6 +540,7 @@ def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> Poli
         aircraft=blob["aircraft"],
         training=blob["training"],
         context=blob["context"],
+        members=members,
     )
 
 

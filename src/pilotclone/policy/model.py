@@ -10,6 +10,14 @@ learning trains only the last LSTM of the prediction branch and the head
 
 The prediction branch runs one step, not W: at run time the cost per control step is the
 encoder's W steps alone (see ``benchmarks/bench_policy.py``).
+
+:class:`PolicyEnsemble` flies several such networks trained on the same features, window and
+scaling (e.g. independent Limit-DAgger loops of different seeds) as one: its commands are the
+mean of the members' normalised commands. Averaging independently trained networks cancels
+part of each one's error (the variance term of the imitation error), which is what a learned
+pilot needs where the margin is small: the Split-S's 9-g verdict limit is 0.5 g above the
+expert's own 8.5-g protection. ThriftyDAgger (Hoque et al. 2021) uses the same mean of an
+ensemble as its learner's action.
 """
 
 from __future__ import annotations
@@ -105,6 +113,10 @@ class CompositeLSTMAutoencoder(nn.Module):
         """Commands only (no reconstruction): what flies."""
         return self.predict_from(self.encode(x))
 
+    def flying_parameters(self) -> list[nn.Parameter]:
+        """The parameters on the path that flies (no decoder, no reconstruction head)."""
+        return [*self.encoder.parameters(), *self.predictor.parameters(), *self.head.parameters()]
+
     def trainable_for_transfer(self) -> list[nn.Parameter]:
         """Freeze all but the prediction branch's last LSTM and the dense head; return those."""
         for p in self.parameters():
@@ -113,3 +125,38 @@ class CompositeLSTMAutoencoder(nn.Module):
         for p in keep:
             p.requires_grad_(True)
         return keep
+
+
+class PolicyEnsemble(nn.Module):
+    """``members`` composite LSTM autoencoders of one config flown as one pilot: the commands
+    (and the reconstruction) are the members' means. Weights are named ``members.I.NAME``."""
+
+    def __init__(self, n_features: int, config: PolicyConfig, members: int) -> None:
+        super().__init__()
+        if not (isinstance(members, int) and members >= 2):
+            raise ValueError(f"an ensemble needs an integer >= 2 members, got {members!r}")
+        self.n_features = n_features
+        self.window = config.window
+        self.members = nn.ModuleList(
+            CompositeLSTMAutoencoder(n_features, config) for _ in range(members)
+        )
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        outs = [m(x) for m in self.members]
+        pred = torch.stack([o[0] for o in outs]).mean(dim=0)
+        rec = torch.stack([o[1] for o in outs]).mean(dim=0)
+        return pred, rec
+
+    def act(self, x: torch.Tensor) -> torch.Tensor:
+        """The mean of the members' normalised commands (B, 4)."""
+        return torch.stack([m.act(x) for m in self.members]).mean(dim=0)
+
+    def flying_parameters(self) -> list[nn.Parameter]:
+        return [p for m in self.members for p in m.flying_parameters()]
+
+
+def build_model(n_features: int, config: PolicyConfig, members: int = 1) -> nn.Module:
+    """One network (``members == 1``) or an ensemble of ``members`` networks."""
+    if members == 1:
+        return CompositeLSTMAutoencoder(n_features, config)
+    return PolicyEnsemble(n_features, config, members)

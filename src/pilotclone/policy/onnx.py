@@ -369,9 +369,7 @@ def export_onnx(
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
     net = module.model  # the flying path's parameters (no decoder, no reconstruction head)
-    n_par = sum(
-        int(p.numel()) for m in (net.encoder, net.predictor, net.head) for p in m.parameters()
-    )
+    n_par = sum(int(p.numel()) for p in net.flying_parameters())
     return ExportResult(
         str(path), len(data), policy.opset, w, f, n_par, tuple(parity_batches), worst
     )
