@@ -122,10 +122,11 @@ def thesis_size_checkpoint(feature_set: str = "dcm24", seed: int = 0):
 
 def _describe(ckpt) -> str:
     c = ckpt.config
-    return (
+    net = (
         f"{c.feature_set} ({len(ckpt.features)} features), window {c.window}, encoder "
         f"{c.encoder_layers}x{c.hidden}, prediction {c.pred_layers}x{c.pred_hidden}"
     )
+    return net if ckpt.members == 1 else f"ensemble of {ckpt.members}: {net}"
 
 
 def _timed(fn: Callable[[], object], n: int) -> tuple[np.ndarray, np.ndarray]:
