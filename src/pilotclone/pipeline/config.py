@@ -150,6 +150,14 @@ class DaggerSection:
 
 
 @dataclass(frozen=True)
+class EnsembleSection:
+    """``pilotclone ensemble``: behaviour cloning and the ``[dagger]`` loop repeated with
+    seeds +1, +2, ..., and the final policies flown as one (the mean of their commands)."""
+
+    members: int = option(1, "independent loops averaged (1: no ensemble)", low=1, high=8)
+
+
+@dataclass(frozen=True)
 class BaselinesSection:
     """The comparison loops: the ``[dagger]`` settings with another method each."""
 
@@ -217,6 +225,7 @@ class PipelineConfig:
     train: TrainSection = field(default_factory=TrainSection)
     critical: CriticalSection = field(default_factory=CriticalSection)
     dagger: DaggerSection = field(default_factory=DaggerSection)
+    ensemble: EnsembleSection = field(default_factory=EnsembleSection)
     baselines: BaselinesSection = field(default_factory=BaselinesSection)
     evaluate: EvaluateSection = field(default_factory=EvaluateSection)
     robustness: RobustnessSection = field(default_factory=RobustnessSection)

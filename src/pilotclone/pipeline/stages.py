@@ -13,6 +13,8 @@ stage           writes (in the run folder)              the command it replaces
 ``train``       ``train/``                              ``train --data RUN --out RUN/train``
 ``critical``    ``critical/``                           ``critical-error --out RUN/critical``
 ``dagger``      ``dagger/``                             ``dagger --out RUN/dagger``
+``ensemble``    ``ensemble/``                           ``train``/``dagger`` with seeds +I,
+                                                        ``ensemble``, ``evaluate --save``
 ``baselines``   ``baselines/<method>/``                 ``dagger --method dagger|dart``
 ``transfer``    ``transfer/<target>/``                  ``transfer --policy RUN/dagger``
 ``evaluate``    ``evaluation/``                         ``evaluate --policy RUN/dagger --save``
@@ -257,6 +259,78 @@ def run_dagger_stage(ctx: StageContext) -> None:
     _loop(ctx, ctx.path("dagger"), cfg, cfg.method, 0, cfg.iterations)
 
 
+def ensemble_member_folder(i: int) -> str:
+    """``ensemble/member-I``: behaviour cloning (``train/``) and the loop (``dagger/``) of the
+    ensemble's member ``I`` (1, 2, ...; member 0 is the run's own ``train/`` and ``dagger/``)."""
+    return f"ensemble/member-{i}"
+
+
+def run_ensemble(ctx: StageContext) -> None:
+    """``[ensemble] members = N``: N - 1 more members, each ``train`` and ``dagger`` as the
+    run's own with seeds ``train.seed + I`` and ``dagger.seed + I`` in
+    ``ensemble/member-I/``; then ``pilotclone ensemble RUN/dagger RUN/ensemble/member-1/dagger
+    ... --out RUN/ensemble/checkpoints/best.pt`` and ``evaluate --policy RUN/ensemble --save
+    RUN/ensemble/evaluation`` on ``evaluate.grids``. Interrupted members resume."""
+    from dataclasses import replace
+
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.evaluate.runs import evaluate_policy_grids
+    from pilotclone.evaluate.summary import format_policy_summary
+    from pilotclone.learn.bc import train
+    from pilotclone.learn.dagger import run_dagger
+    from pilotclone.pipeline.config import grid_points_of
+    from pilotclone.policy.ensemble import write_ensemble
+    from pilotclone.policy.runtime import load_policy
+
+    c = ctx.config
+    n = c.ensemble.members
+    limits = get_aircraft(load_manifest(ctx.run)["spec"]["aircraft"]).control_limits
+    loop = dagger_config(ctx)
+    steps = (n - 1) * (1 + loop.iterations)
+    members = [ctx.path("dagger")]
+    for i in range(1, n):
+        base = ctx.path(ensemble_member_folder(i))
+        done = (i - 1) * (1 + loop.iterations)
+        ctx.progress.update(done, steps, "member steps")
+        ctx.progress.message(f"member {i}: behaviour cloning, seed {c.train.seed + i}")
+        bc_cfg = replace(policy_config(ctx), seed=c.train.seed + i)
+        bc_resume = ctx.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
+        train(ctx.run, base / "train", bc_cfg, limits, resume=bc_resume)
+
+        def say(text: str, i: int = i, done: int = done) -> None:
+            ctx.progress.message(f"member {i}: {text}")
+            head = text.split(":", 1)[0].split()
+            if len(head) == 2 and head[0] == "iteration" and head[1].isdigit():
+                ctx.progress.update(done + int(head[1]), steps, "member steps")
+
+        run_dagger(
+            base / "train",
+            ctx.run,
+            base / "dagger",
+            replace(loop, seed=loop.seed + i),
+            aircraft=c.aircraft.name,
+            xcg=c.aircraft.xcg,
+            resume=ctx.resume and (base / "dagger" / "dagger.json").is_file(),
+            progress=say,
+        )
+        members.append(base / "dagger")
+    ctx.progress.update(steps, steps, "member steps")
+    out = ctx.path("ensemble")
+    write_ensemble(members, out / "checkpoints" / "best.pt")
+    sets = [grid_points_of(g, "evaluate.grids") for g in c.evaluate.grids]
+    report = evaluate_policy_grids(
+        load_policy(out),
+        sets,
+        policy_path=out,
+        aircraft=c.aircraft.name,
+        xcg=c.aircraft.xcg,
+        save=out / "evaluation",
+    )
+    for line in format_policy_summary(report).splitlines():
+        ctx.progress.message(f"ensemble of {n}: {line}")
+
+
 def run_baselines(ctx: StageContext) -> None:
     """``pilotclone dagger --method M --out RUN/baselines/M`` for each baseline method."""
     methods = ctx.config.baselines.methods
@@ -396,6 +470,11 @@ STAGES: list[Stage] = [
           _fixed("critical"), run_critical),
     Stage("dagger", "DAgger loop", ("aircraft", "dagger"), ("demos", "train", "critical"),
           _fixed("dagger"), run_dagger_stage, resumable=True),
+    Stage("ensemble", "ensemble of loops", ("aircraft", "train", "dagger", "ensemble",
+                                             "evaluate"),
+          ("demos", "train", "critical", "dagger"),
+          _fixed("ensemble"), run_ensemble,
+          enabled=lambda cfg: cfg.ensemble.members > 1, resumable=True),
     Stage("baselines", "baseline loops", ("aircraft", "dagger", "baselines"),
           ("demos", "train", "critical"),
           _fixed("baselines"), run_baselines,
@@ -410,8 +489,8 @@ STAGES: list[Stage] = [
           _fixed("robustness"), run_robustness,
           enabled=lambda cfg: bool(robustness_cases(cfg)), resumable=True),
     Stage("report", "report", ("report",),
-          ("demos", "train", "critical", "dagger", "baselines", "transfer", "evaluate",
-           "robustness"),
+          ("demos", "train", "critical", "dagger", "ensemble", "baselines", "transfer",
+           "evaluate", "robustness"),
           _fixed("report.html", "report_figures"), run_report),
 ]  # fmt: skip
 
