@@ -28,6 +28,7 @@ from pilotclone.policy.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from pilotclone.policy.context import FlightContextWarning
 from pilotclone.policy.ensemble import EnsembleError, combine, write_ensemble
 from pilotclone.policy.model import PolicyEnsemble
 from pilotclone.policy.onnx import PARITY_ATOL, export_onnx, load_onnx_policy
@@ -142,6 +143,13 @@ def _other_scaler() -> MinMaxScaler:
 def test_policies_that_differ_are_refused(other, match: str) -> None:
     with pytest.raises(EnsembleError, match=match):
         combine([_member(1), other()])
+
+
+def test_a_member_without_a_context_is_combined_with_a_warning() -> None:
+    with pytest.warns(FlightContextWarning, match="member 2: records no flight context"):
+        ens = combine([_member(1), _member(2, context={})])
+    assert ens.context == CONTEXT
+    assert combine([_member(1, context={}), _member(2, context={})]).context == {}
 
 
 def test_other_network_and_counts_are_refused() -> None:

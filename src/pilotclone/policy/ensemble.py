@@ -11,7 +11,9 @@ computation and N forward passes.
 The members must agree on everything but their weights: feature set and feature list,
 window, network sizes, the min-max scaling (bit for bit: the mean is taken in normalised
 command units, each member having seen the same scaled inputs), the aircraft and the flight
-context (``pilotclone.policy.context``). Networks trained on the same demonstrations with the
+context (``pilotclone.policy.context``). A member that records no context (a file written
+before contexts were) is combined with a ``FlightContextWarning``, and the ensemble records
+the context of the members that do. Networks trained on the same demonstrations with the
 same split (independent DAgger loops of different seeds: the split is seeded by
 ``split_seed``, not by ``seed``) agree; anything else is refused, naming the first
 difference. An ensemble cannot be a member (combine its members), be warm-started or be
@@ -27,6 +29,7 @@ checkpoint's ``training["ensemble"]``.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -40,7 +43,7 @@ from pilotclone.policy.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from pilotclone.policy.context import context_differences
+from pilotclone.policy.context import FlightContextWarning, context_differences
 
 #: PolicyConfig fields that shape the network or its inputs: members must agree on them
 SHAPE_KEYS = ("feature_set", "window", "hidden", "encoder_layers", "pred_hidden", "pred_layers")
@@ -88,11 +91,23 @@ def combine(
             raise EnsembleError(
                 f"{name}: trained on aircraft {ck.aircraft!r}, {n0} on {first.aircraft!r}"
             )
-        diffs = context_differences(first.context, ck.context)
-        if diffs or set(first.context) != set(ck.context):
+    recorded = [(ck.context, name) for ck, name in zip(members, names, strict=True) if ck.context]
+    context: dict[str, Any] = dict(recorded[0][0]) if recorded else {}
+    for ctx, name in recorded[1:]:
+        ref, ref_name = recorded[0]
+        diffs = context_differences(ref, ctx)
+        if diffs or set(ref) != set(ctx):
             raise EnsembleError(
-                f"{name}: another flight context than {n0}: "
-                + (", ".join(diffs) or f"keys {sorted(ck.context)} vs {sorted(first.context)}")
+                f"{name}: another flight context than {ref_name}: "
+                + (", ".join(diffs) or f"keys {sorted(ctx)} vs {sorted(ref)}")
+            )
+    for ck, name in zip(members, names, strict=True):
+        if recorded and not ck.context:
+            warnings.warn(
+                f"{name}: records no flight context (written before pilotclone recorded "
+                f"one); the ensemble records {recorded[0][1]}'s",
+                FlightContextWarning,
+                stacklevel=2,
             )
     state = {
         f"members.{i}.{k}": v for i, ck in enumerate(members) for k, v in ck.state_dict.items()
@@ -104,7 +119,7 @@ def combine(
         state_dict=state,
         aircraft=first.aircraft,
         training={},
-        context=dict(first.context),
+        context=context,
         members=len(members),
     )
 
