@@ -225,9 +225,17 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
     )
 
 
-def _loop(ctx: StageContext, out: Path, cfg: Any, label: str, done: int, total: int) -> None:
-    """One DAgger loop into ``out`` (resumed when it was started), its iterations on the
-    stage's bar from ``done`` of ``total``."""
+def _loop(
+    ctx: StageContext,
+    out: Path,
+    cfg: Any,
+    label: str,
+    done: int,
+    total: int,
+    policy: Path | None = None,
+) -> None:
+    """One DAgger loop into ``out`` from ``policy`` (default ``RUN/train``), resumed when it
+    was started, its iterations on the stage's bar from ``done`` of ``total``."""
     from pilotclone.learn.dagger import run_dagger
 
     def say(text: str) -> None:
@@ -240,7 +248,7 @@ def _loop(ctx: StageContext, out: Path, cfg: Any, label: str, done: int, total: 
     resume = ctx.resume and (out / "dagger.json").is_file()
     ctx.progress.update(done, total, "iterations")
     run_dagger(
-        ctx.path("train"),
+        policy or ctx.path("train"),
         ctx.run,
         out,
         cfg,
@@ -275,60 +283,28 @@ def run_ensemble(ctx: StageContext) -> None:
 
     from pilotclone.aircraft import get_aircraft
     from pilotclone.data.demos import load_manifest
-    from pilotclone.evaluate.runs import evaluate_policy_grids
-    from pilotclone.evaluate.summary import format_policy_summary
     from pilotclone.learn.bc import train
-    from pilotclone.learn.dagger import run_dagger
-    from pilotclone.pipeline.config import grid_points_of
     from pilotclone.policy.ensemble import write_ensemble
-    from pilotclone.policy.runtime import load_policy
 
     c = ctx.config
     n = c.ensemble.members
     limits = get_aircraft(load_manifest(ctx.run)["spec"]["aircraft"]).control_limits
     loop = dagger_config(ctx)
-    steps = (n - 1) * (1 + loop.iterations)
+    total = (n - 1) * loop.iterations
     members = [ctx.path("dagger")]
     for i in range(1, n):
         base = ctx.path(ensemble_member_folder(i))
-        done = (i - 1) * (1 + loop.iterations)
-        ctx.progress.update(done, steps, "member steps")
         ctx.progress.message(f"member {i}: behaviour cloning, seed {c.train.seed + i}")
-        bc_cfg = replace(policy_config(ctx), seed=c.train.seed + i)
-        bc_resume = ctx.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
-        train(ctx.run, base / "train", bc_cfg, limits, resume=bc_resume)
-
-        def say(text: str, i: int = i, done: int = done) -> None:
-            ctx.progress.message(f"member {i}: {text}")
-            head = text.split(":", 1)[0].split()
-            if len(head) == 2 and head[0] == "iteration" and head[1].isdigit():
-                ctx.progress.update(done + int(head[1]), steps, "member steps")
-
-        run_dagger(
-            base / "train",
-            ctx.run,
-            base / "dagger",
-            replace(loop, seed=loop.seed + i),
-            aircraft=c.aircraft.name,
-            xcg=c.aircraft.xcg,
-            resume=ctx.resume and (base / "dagger" / "dagger.json").is_file(),
-            progress=say,
-        )
+        resume = ctx.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
+        train(ctx.run, base / "train", replace(policy_config(ctx), seed=c.train.seed + i),
+              limits, resume=resume)  # fmt: skip
+        cfg = replace(loop, seed=loop.seed + i)
+        _loop(ctx, base / "dagger", cfg, f"member {i}", (i - 1) * loop.iterations, total,
+              policy=base / "train")  # fmt: skip
         members.append(base / "dagger")
-    ctx.progress.update(steps, steps, "member steps")
     out = ctx.path("ensemble")
     write_ensemble(members, out / "checkpoints" / "best.pt")
-    sets = [grid_points_of(g, "evaluate.grids") for g in c.evaluate.grids]
-    report = evaluate_policy_grids(
-        load_policy(out),
-        sets,
-        policy_path=out,
-        aircraft=c.aircraft.name,
-        xcg=c.aircraft.xcg,
-        save=out / "evaluation",
-    )
-    for line in format_policy_summary(report).splitlines():
-        ctx.progress.message(f"ensemble of {n}: {line}")
+    _evaluate(ctx, out, out / "evaluation", f"ensemble of {n}: ")
 
 
 def run_baselines(ctx: StageContext) -> None:
@@ -339,15 +315,15 @@ def run_baselines(ctx: StageContext) -> None:
         _loop(ctx, ctx.path(f"baselines/{m}"), dagger_config(ctx, m), m, i * n, len(methods) * n)
 
 
-def run_evaluate(ctx: StageContext) -> None:
-    """``pilotclone evaluate --policy RUN/dagger --save RUN/evaluation`` on ``evaluate.grids``."""
+def _evaluate(ctx: StageContext, policy: Path, save: Path, label: str = "") -> None:
+    """``pilotclone evaluate --policy POLICY --save SAVE`` on ``evaluate.grids``; the summary
+    lines as messages (prefixed by ``label``)."""
     from pilotclone.evaluate.runs import evaluate_policy_grids
     from pilotclone.evaluate.summary import format_policy_summary
     from pilotclone.pipeline.config import grid_points_of
     from pilotclone.policy.runtime import load_policy
 
     c = ctx.config
-    policy = ctx.path("dagger")
     sets = [grid_points_of(g, "evaluate.grids") for g in c.evaluate.grids]
     ctx.progress.update(0, None, f"flying {sum(len(s.speeds_fps) for s in sets)} points")
     report = evaluate_policy_grids(
@@ -356,10 +332,15 @@ def run_evaluate(ctx: StageContext) -> None:
         policy_path=policy,
         aircraft=c.aircraft.name,
         xcg=c.aircraft.xcg,
-        save=ctx.path("evaluation"),
+        save=save,
     )
     for line in format_policy_summary(report).splitlines():
-        ctx.progress.message(line)
+        ctx.progress.message(label + line)
+
+
+def run_evaluate(ctx: StageContext) -> None:
+    """``pilotclone evaluate --policy RUN/dagger --save RUN/evaluation`` on ``evaluate.grids``."""
+    _evaluate(ctx, ctx.path("dagger"), ctx.path("evaluation"))
 
 
 def robustness_folder(pilot: str, disturbance: str, seed: int) -> str:

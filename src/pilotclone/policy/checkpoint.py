@@ -302,6 +302,12 @@ def _check_content(path: Path, meta: dict[str, Any], data: bytes) -> None:
 # --- reading -------------------------------------------------------------------------------
 
 
+def checkpoint_file(path: str | Path) -> Path:
+    """The checkpoint file ``path`` names: itself, or a run folder's ``checkpoints/best.pt``
+    (a clear error when the folder has none)."""
+    return _resolve(path)
+
+
 def _resolve(path: str | Path) -> Path:
     path = Path(path)
     if path.is_dir():

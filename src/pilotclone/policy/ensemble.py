@@ -28,7 +28,6 @@ checkpoint's ``training["ensemble"]``.
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,10 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from pilotclone.data.files import content_hash
 from pilotclone.errors import PilotcloneError
 from pilotclone.policy.checkpoint import (
     PolicyCheckpoint,
-    _resolve,
+    checkpoint_file,
     load_checkpoint,
     save_checkpoint,
 )
@@ -124,14 +124,6 @@ def combine(
     )
 
 
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def write_ensemble(policies: Sequence[str | Path], out: str | Path) -> PolicyCheckpoint:
     """Combine the checkpoints (files or training/DAgger run folders) ``policies`` into one
     checkpoint at ``out`` (written atomically; an existing file is replaced only once the new
@@ -139,7 +131,7 @@ def write_ensemble(policies: Sequence[str | Path], out: str | Path) -> PolicyChe
     out = Path(out)
     if out.suffix.lower() == ".onnx":
         raise EnsembleError(f"{out}: an ensemble is written as a checkpoint; export it after")
-    files = [_resolve(p) for p in policies]
+    files = [checkpoint_file(p) for p in policies]
     resolved = [f.resolve() for f in files]
     if out.resolve() in resolved:
         raise EnsembleError(f"{out}: is one of the members; write the ensemble elsewhere")
@@ -151,7 +143,7 @@ def write_ensemble(policies: Sequence[str | Path], out: str | Path) -> PolicyChe
     ens.training = {
         "ensemble": {
             "members": [
-                {"source": str(f), "sha256": _file_sha256(f), "seed": ck.config.seed}
+                {"source": str(f), "sha256": content_hash([f]), "seed": ck.config.seed}
                 for f, ck in zip(files, members, strict=True)
             ]
         }
