@@ -138,6 +138,18 @@ def test_demos_plot_and_evaluate(tmp_path: Path) -> None:
     assert (tmp_path / "ev" / "demos" / "demos.parquet").is_file()
 
 
+def test_evaluate_expert_on_seeded_random_points() -> None:
+    from pilotclone.sim.grids import resolve_points
+
+    r = runner.invoke(app, ["evaluate", "--grid", "random:2:7", "--json"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    pts = resolve_points("random:2:7")
+    flown = [(run["speed_fps"], run["altitude_ft"]) for run in rep["runs"]]
+    assert flown == list(zip(pts.speeds_fps, pts.altitudes_ft, strict=True))
+    assert rep["success_rate"] == 1.0
+
+
 @pytest.mark.parametrize(
     ("args", "msg"),
     [

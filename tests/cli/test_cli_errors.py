@@ -15,7 +15,7 @@ from pilotclone.errors import TrimError, UnknownNameError
 from pilotclone.sim.grids import GridSpecError
 
 runner = CliRunner()
-GRIDS = "error: unknown grid 'big'; valid: thesis56, thesis147, heldout72\n"
+GRIDS = "error: unknown grid 'big'; valid: thesis56, thesis147, heldout72, random:N[:SEED]\n"
 AIRCRAFT = "error: unknown aircraft 'f99'; valid: f16\n"
 
 

@@ -39,8 +39,13 @@ AllowContextMismatch = Annotated[
 
 # --- trim points: a named grid, or speeds x altitudes (pilotclone.sim.grids.resolve_points) ---
 
-Grid = Annotated[str | None, typer.Option(help="Named grid: thesis56, thesis147.")]
-GridEvaluate = Annotated[str | None, typer.Option(help="Named grid.")]
+Grid = Annotated[
+    str | None,
+    typer.Option(help="Grid: thesis56, thesis147, heldout72, or random:N[:SEED] (seeded points)."),
+]
+GridEvaluate = Annotated[
+    str | None, typer.Option(help="Grid: a name, or random:N[:SEED] (seeded points).")
+]
 GridBench = Annotated[str, typer.Option(help="Named grid.")]
 Speeds = Annotated[str | None, typer.Option(help="Speeds ft/s (list or start:stop:step).")]
 SpeedsEvaluate = Annotated[str | None, typer.Option(help="Speeds ft/s.")]

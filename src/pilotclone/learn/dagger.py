@@ -72,7 +72,7 @@ from pilotclone.policy.runtime import PolicyPilot
 from pilotclone.sim.disturbances import InitialOffsets
 from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.gate import REFERENCES, Envelope, GatedPilot
-from pilotclone.sim.grids import grid_axes, grid_points, parse_values
+from pilotclone.sim.grids import spec_points
 from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
 
@@ -268,13 +268,10 @@ class DaggerResult:
 
 
 def _grid_trims(ac: Aircraft, grid: str) -> tuple[list[TrimPoint], list[dict[str, Any]]]:
-    """A named grid, or ``SPEEDS@ALTITUDES`` (each a list or start:stop:step): every pair."""
-    if "@" in grid:
-        sp, al = grid.split("@", 1)
-        s, a = grid_points(parse_values(sp, "speeds"), parse_values(al, "altitudes"))
-    else:
-        s, a = grid_points(*grid_axes(grid))
-    return trim_points(ac, s.tolist(), a.tolist())
+    """A named grid (or ``random:N[:SEED]``), or ``SPEEDS@ALTITUDES`` (each a list or
+    start:stop:step): every pair (:func:`~pilotclone.sim.grids.spec_points`)."""
+    pts = spec_points(grid)
+    return trim_points(ac, pts.speeds_fps, pts.altitudes_ft)
 
 
 def round_complete(rounds_dir: Path, k: int) -> bool:

@@ -345,16 +345,13 @@ def expert_flights(
 
 
 def grid_subset(name: str, every: int) -> tuple[list[float], list[float]]:
-    """Every ``every``-th point (speed-major) of the grid ``name``: a grid's name, or
-    ``SPEEDS@ALTITUDES`` (each a list or start:stop:step, every pair)."""
-    from pilotclone.sim.grids import grid_axes, grid_points, parse_values
+    """Every ``every``-th point (speed-major) of the grid ``name``: a grid's name (or
+    ``random:N[:SEED]``), or ``SPEEDS@ALTITUDES`` (each a list or start:stop:step, every
+    pair; :func:`~pilotclone.sim.grids.spec_points`)."""
+    from pilotclone.sim.grids import spec_points
 
-    if "@" in name:
-        sp, al = name.split("@", 1)
-        s, a = grid_points(parse_values(sp, "speeds"), parse_values(al, "altitudes"))
-    else:
-        s, a = grid_points(*grid_axes(name))
-    return s[::every].tolist(), a[::every].tolist()
+    pts = spec_points(name)
+    return pts.speeds_fps[::every], pts.altitudes_ft[::every]
 
 
 @dataclass

@@ -457,20 +457,17 @@ def _check_aircraft_name(name: str) -> None:
 
 
 def grid_points_of(grid: str, key: str = "grid") -> Any:
-    """The trim points of a grid name or ``SPEEDS@ALTITUDES`` (each a list ``600,700`` or a
-    range ``600:900:50``) as :class:`~pilotclone.sim.grids.TrimPoints`; a ConfigError naming
-    ``key`` otherwise."""
-    from pilotclone.sim.grids import resolve_points
+    """The trim points of a grid name, ``random:N[:SEED]`` or ``SPEEDS@ALTITUDES`` (each a
+    list ``600,700`` or a range ``600:900:50``) as :class:`~pilotclone.sim.grids.TrimPoints`;
+    a ConfigError naming ``key`` otherwise."""
+    from pilotclone.sim.grids import spec_points
 
     try:
-        if "@" in grid:
-            speeds, altitudes = grid.split("@", 1)
-            return resolve_points(None, speeds, altitudes)
-        return resolve_points(grid)
+        return spec_points(grid)
     except (PilotcloneError, ValueError) as e:
         raise ConfigError(
-            f"{key}: {grid!r} is not a grid: {e} (a grid name, or SPEEDS@ALTITUDES such as "
-            "600,750,900@10000,15000)"
+            f"{key}: {grid!r} is not a grid: {e} (a grid name, random:N[:SEED], or "
+            "SPEEDS@ALTITUDES such as 600,750,900@10000,15000)"
         ) from None
 
 

@@ -42,6 +42,19 @@ GRIDS: dict[str, tuple[np.ndarray, np.ndarray]] = {
 }
 
 
+RANDOM_BOX: tuple[tuple[float, float], tuple[float, float]] = (
+    (float(GRIDS["heldout72"][0].min()), float(GRIDS["heldout72"][0].max())),
+    (float(GRIDS["heldout72"][1].min()), float(GRIDS["heldout72"][1].max())),
+)
+"""Speed (ft/s) and altitude (ft) bounds of ``random:N[:SEED]`` grids: the box of
+``heldout72`` (575-925 ft/s x 9,500-20,500 ft), the training envelope and a ring outside it."""
+
+RANDOM_SPEC = "random:N[:SEED]"
+"""How a random grid is named: N points (1..10,000), drawn with SEED (default 0)."""
+
+_RANDOM_MAX = 10_000
+
+
 def grid_names() -> list[str]:
     """Names of the registered grids, in registration order."""
     return list(GRIDS)
@@ -50,9 +63,64 @@ def grid_names() -> list[str]:
 def grid_axes(name: str) -> tuple[np.ndarray, np.ndarray]:
     """Speeds and altitudes of a named grid."""
     if name not in GRIDS:
-        raise UnknownNameError("grid", name, grid_names())
+        if name.startswith("random:"):
+            raise GridSpecError(
+                f"grid {name!r}: random points have no axes; give a named grid "
+                f"({', '.join(grid_names())}) here"
+            )
+        raise UnknownNameError("grid", name, [*grid_names(), RANDOM_SPEC])
     s, a = GRIDS[name]
     return s.copy(), a.copy()
+
+
+def random_points(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` trim points drawn uniformly in :data:`RANDOM_BOX` with ``seed`` (numpy's PCG64),
+    rounded to 0.1 ft/s and 1 ft so that they read back exactly from a table: off every named
+    grid, the same points on every machine."""
+    rng = np.random.default_rng(seed)
+    (s0, s1), (a0, a1) = RANDOM_BOX
+    s = np.round(rng.uniform(s0, s1, n), 1)
+    a = np.round(rng.uniform(a0, a1, n), 0)
+    return s, a
+
+
+def _parse_random(name: str) -> tuple[int, int]:
+    parts = name.split(":")
+    try:
+        if len(parts) not in (2, 3):
+            raise ValueError
+        n = int(parts[1])
+        seed = int(parts[2]) if len(parts) == 3 else 0
+        if not 1 <= n <= _RANDOM_MAX or seed < 0:
+            raise ValueError
+    except ValueError:
+        raise GridSpecError(
+            f"grid {name!r}: expected {RANDOM_SPEC} with 1 <= N <= {_RANDOM_MAX:,} and "
+            "SEED >= 0 (random:44:0)"
+        ) from None
+    return n, seed
+
+
+def named_points(name: str) -> TrimPoints:
+    """The trim points of a grid given by name: a registered grid (speed-major), or
+    ``random:N[:SEED]`` (:func:`random_points`; its name is kept as given, with the seed)."""
+    if name.startswith("random:"):
+        n, seed = _parse_random(name)
+        s, a = random_points(n, seed)
+        return TrimPoints(s.tolist(), a.tolist(), f"random:{n}:{seed}")
+    s, a = grid_points(*grid_axes(name))
+    return TrimPoints(s.tolist(), a.tolist(), name)
+
+
+def spec_points(spec: str) -> TrimPoints:
+    """The trim points of a one-string grid: a name (:func:`named_points`) or
+    ``SPEEDS@ALTITUDES`` (each as :func:`parse_values` reads it, every pair, named
+    ``"custom"``) — the form configuration files and ``--grid``-like lists use."""
+    if "@" in spec:
+        sp, al = spec.split("@", 1)
+        s, a = grid_points(parse_values(sp, "speeds"), parse_values(al, "altitudes"))
+        return TrimPoints(s.tolist(), a.tolist(), "custom")
+    return named_points(spec)
 
 
 def parse_values(text: str, what: str) -> np.ndarray:
@@ -90,8 +158,9 @@ def resolve_points(
     *,
     default: str = DEFAULT_GRID,
 ) -> TrimPoints:
-    """The trim points of a named ``grid``, or of the text lists ``speeds`` x ``altitudes``
-    (each as :func:`parse_values` reads it); ``default`` when none of the three is given.
+    """The trim points of a ``grid`` (a registered name or ``random:N[:SEED]``,
+    :func:`named_points`), or of the text lists ``speeds`` x ``altitudes`` (each as
+    :func:`parse_values` reads it); ``default`` when none of the three is given.
 
     Speeds and altitudes, when given, win over ``grid``; they must come together. An unknown
     grid raises :class:`~pilotclone.errors.UnknownNameError` naming the valid grids; a
@@ -102,9 +171,6 @@ def resolve_points(
         if speeds is None or altitudes is None:
             raise GridSpecError("give both --speeds and --altitudes (or a --grid)")
         s_ax, a_ax = parse_values(speeds, "--speeds"), parse_values(altitudes, "--altitudes")
-        name = "custom"
-    else:
-        name = grid or default
-        s_ax, a_ax = grid_axes(name)
-    s, a = grid_points(s_ax, a_ax)
-    return TrimPoints(s.tolist(), a.tolist(), name)
+        s, a = grid_points(s_ax, a_ax)
+        return TrimPoints(s.tolist(), a.tolist(), "custom")
+    return named_points(grid or default)
