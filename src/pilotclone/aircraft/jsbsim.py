@@ -50,7 +50,7 @@ found on); a row reset to the state and controls it already has keeps its FDM an
 any other state is set through JSBSim's initial conditions (altitude, Euler angles, body
 velocities, body rates), the FCS's filters and integrators starting from zero and the engine
 from JSBSim's running-engine state -- close on a direct-surface model, poor on a
-fly-by-wire one (REFERENCES.md Sec. 3).
+fly-by-wire one (its FCS integrators are not restored).
 
 **Integration.** ``step(commands, dt)`` runs ``dt / dt_s`` JSBSim steps (``dt_s`` 0.01 s by
 default). JSBSim integrates the body rates by rectangular Euler (its default rotational-rate
@@ -96,7 +96,8 @@ CONTROL_MODES = ("stick", "surface")
 #: JSBSim's integration step (s). JSBSim aircraft are written for 1/120 s; 0.01 s divides the
 #: 0.04-s sample period of the demonstrations (4 steps) and flies the same doublet.
 DEFAULT_DT_S = 0.01
-#: Where runs start on the Earth (the point of the measurements in REFERENCES.md Sec. 3).
+#: Where runs start on the Earth (any fixed point; the runs are short enough for its choice not to
+#: matter, and a fixed one keeps them reproducible).
 LATITUDE_DEG = 37.0
 LONGITUDE_DEG = -122.0
 #: Environment variable naming the cache folder of generated surface-mode aircraft.
@@ -786,7 +787,7 @@ class _TrimRequest:
 
 
 def _trim_procedure(fdm: Any, req: _TrimRequest, label: str) -> None:
-    """The trim that works (REFERENCES.md Sec. 3): initial conditions, engines running (else
+    """The trim that works for the package's aircraft: initial conditions, engines running (else
     JSBSim "trims" with the engine off), gear up, ``do_simple_trim`` (JSBSim's full trim).
     Raises :class:`TrimError` with JSBSim's reason."""
     jsbsim = _jsbsim()

@@ -2,9 +2,9 @@
 
 Figures: single-aircraft RK4 steps/s through ``F16.step`` at dt = 0.01 s, batched
 aircraft-RK4-steps/s at B = 1,024, and JSBSim ``run()`` steps/s (its default dt = 1/120 s).
-AeroBenchVVPython (pure Python) cannot be installed here; its figure is the published
-measurement on this kind of machine (REFERENCES.md Sec. 2: 7,500 derivative evaluations/s,
-i.e. 1,875 RK4 steps/s), labelled as such.
+AeroBenchVVPython (pure Python) cannot be installed here; its figure is a measurement made
+outside this repository on a 2-core CPU machine of this kind (7,500 derivative evaluations/s,
+i.e. 1,875 RK4 steps/s at dt = 0.01 s, 18.8x real time), quoted and labelled as such.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 from pilotclone.aircraft.f16 import F16
 
-AEROBENCH_PUBLISHED_RK4_STEPS_PER_S = 7500.0 / 4.0  # REFERENCES.md Sec. 2, not measured here
+AEROBENCH_PUBLISHED_RK4_STEPS_PER_S = 7500.0 / 4.0  # quoted (module docstring), not measured here
 _STEPS_BEFORE_RESET = 1000  # 10 s from trim; the open-loop airframe drifts over minutes
 
 

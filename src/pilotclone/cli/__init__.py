@@ -2,7 +2,8 @@
 
 One module per command group — :mod:`~pilotclone.cli.sim` (``trim``, ``simulate``),
 :mod:`~pilotclone.cli.demos` (``demos``, ``plot demos``), :mod:`~pilotclone.cli.train`,
-:mod:`~pilotclone.cli.evaluate`, :mod:`~pilotclone.cli.dagger` (``critical-error``, ``dagger``),
+:mod:`~pilotclone.cli.evaluate` (``evaluate``, ``sensitivity``),
+:mod:`~pilotclone.cli.dagger` (``critical-error``, ``dagger``),
 :mod:`~pilotclone.cli.bench` (``bench sim|demos|policy``),
 :mod:`~pilotclone.cli.checkpoint` (``convert-checkpoint``, ``ensemble``), :mod:`~pilotclone.cli.fly`
 (``fly``), :mod:`~pilotclone.cli.interop` (``export-acmi``), :mod:`~pilotclone.cli.report`
@@ -45,6 +46,7 @@ app.command()(demos.demos)
 plot_app.command("demos")(demos.plot_demos)
 app.command()(train.train)
 app.command()(evaluate.evaluate)
+app.command()(evaluate.sensitivity)
 app.command("critical-error")(dagger.critical_error)
 app.command()(dagger.dagger)
 app.command("convert-checkpoint")(checkpoint.convert_checkpoint)

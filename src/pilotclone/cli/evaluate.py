@@ -21,6 +21,7 @@ from pilotclone.cli.options import (
     AllowContextMismatch,
     AltitudesEvaluate,
     AsJson,
+    DemosRun,
     ExpertModeEvaluate,
     GridEvaluate,
     Maneuver,
@@ -248,3 +249,50 @@ def evaluate_expert_disturbed(
         write_trajectory(flown, Path(save) / "expert.parquet")
     text = _disturbance_line(dist) + "\n" + format_expert_summary(report)
     typer.echo(strictjson.dumps(report, indent=2) if as_json else text)
+
+
+@user_errors()
+def sensitivity(
+    policy: Annotated[Path, typer.Option(help="Checkpoint, or a training run folder.")],
+    data: DemosRun,
+    samples: Annotated[
+        int, typer.Option(help="Windows to average over (drawn with --seed).")
+    ] = 2000,
+    seed: Annotated[int, typer.Option(help="Seed of the windows' draw.")] = 0,
+    skip: Annotated[
+        float, typer.Option(help="Leave out samples before this time, s (the trim state).")
+    ] = 0.0,
+    top: Annotated[int, typer.Option(help="Inputs listed per command.")] = 8,
+    as_json: AsJson = False,
+) -> None:
+    """Which inputs a policy's commands depend on along the demonstrations: per command, the
+    mean |d command / d scaled input| summed over the window (and at its newest sample),
+    largest first (README, "Features: the copycat problem")."""
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.data.windows import load_runs
+    from pilotclone.evaluate.sensitivity import COMMANDS, SensitivityError, input_sensitivity
+    from pilotclone.policy.checkpoint import load_checkpoint
+
+    if top < 1:
+        raise SensitivityError(f"--top must be >= 1, got {top}")
+    ckpt = load_checkpoint(policy)
+    manifest = load_manifest(data)
+    flown_on = manifest["spec"]["aircraft"]
+    if flown_on != ckpt.aircraft:
+        raise SensitivityError(
+            f"the demonstrations in {data} were flown on {flown_on!r}, the policy was trained "
+            f"on {ckpt.aircraft!r}: give demonstrations of {ckpt.aircraft!r}"
+        )
+    runs = load_runs(data, ckpt.config.feature_set, get_aircraft(flown_on).control_limits)
+    sens = input_sensitivity(ckpt, runs, samples=samples, seed=seed, skip_s=skip)
+    if as_json:
+        typer.echo(strictjson.dumps({"policy": str(policy), **sens.to_dict(top)}, indent=2))
+        return
+    typer.echo(
+        f"{ckpt.config.feature_set} policy {policy}: {sens.windows} windows of {sens.runs} "
+        f"runs ({data}); |d command / d scaled input|, summed over the window (newest sample)"
+    )
+    for c in COMMANDS:
+        row = ", ".join(f"{f} {w:.3f} ({n:.3f})" for f, w, n in sens.ranking(c, top))
+        typer.echo(f"  {c:9s} {row}")

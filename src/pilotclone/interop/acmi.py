@@ -1,7 +1,6 @@
 """Tacview ACMI 2.2 text recordings of flown trajectories, several aircraft in one file.
 
-What is written (Tacview, *Technical Reference: ACMI flight recordings 2.2*; the facts used
-are in ``shared/REFERENCES.md`` §4)::
+What is written (Tacview, *Technical Reference: ACMI flight recordings 2.2*)::
 
     FileType=text/acmi/tacview
     FileVersion=2.2

@@ -1,7 +1,7 @@
 """FlightGear native-FDM output: the aircraft's state as ``FGNetFDM`` UDP packets.
 
 FlightGear draws an aircraft whose flight model runs elsewhere when started with
-``--native-fdm=socket,in,30,,5550,udp --fdm=external`` (``shared/REFERENCES.md`` §4): each
+``--native-fdm=socket,in,30,,5550,udp --fdm=external`` (FlightGear's command-line options): each
 UDP datagram is one ``FGNetFDM`` structure, version 24, 408 bytes, every field in network
 (big-endian) byte order. The layout (:data:`FDM_LAYOUT`, field names as in the C header)
 is FlightGear's ``src/Network/net_fdm.hxx`` (the same file as JSBSim's
