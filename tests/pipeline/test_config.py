@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import pytest
@@ -66,7 +66,16 @@ def test_thesis_profile_is_the_thesis_setup() -> None:
     assert c.baselines.methods == ("dagger", "dart")
 
 
-@pytest.mark.parametrize("profile", ["quick", "thesis"])
+def test_ensemble_profile_is_the_measured_ensemble() -> None:
+    # README "Ensembles of loops": five offset loops of the thesis' setup, seeds 0-4
+    c, t = load_config("ensemble"), load_config("thesis")
+    assert (c.ensemble.members, c.dagger.offsets) == (5, 1)
+    assert (c.train, c.demos, c.critical) == (t.train, t.demos, t.critical)
+    assert c.dagger == replace(t.dagger, offsets=1)
+    assert "ensemble" in c.robustness.pilots and c.baselines.methods == ()
+
+
+@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble"])
 def test_toml_round_trip(profile: str, tiny: Path) -> None:
     for cfg in (load_config(profile), load_config(profile, tiny)):
         text = to_toml(cfg, "header\nline two")
@@ -149,6 +158,10 @@ def test_bad_values_are_named(doc: dict, pattern: str) -> None:
          r"valid: a, b, c, d, e"),
         ("transfer.variants=[]", r"transfer: targets need at least one variant"),
         ("transfer.demos=0", r"transfer\.demos: 0 is out of range"),
+        ('robustness.pilots=["ensemble"]', r"robustness\.pilots: 'ensemble' flies the "
+         r"\[ensemble\] stage's pilot, which needs ensemble\.members >= 2 \(got 1\)"),
+        ("demos.grid=random:0", r"demos\.grid: 'random:0' is not a grid: grid 'random:0': "
+         r"expected random:N\[:SEED\]"),
     ],
 )  # fmt: skip
 def test_bad_names_are_named(override: str, pattern: str) -> None:
@@ -157,7 +170,7 @@ def test_bad_names_are_named(override: str, pattern: str) -> None:
 
 
 def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match=r"unknown profile 'fast'; valid: quick, thesis"):
+    with pytest.raises(ConfigError, match=r"unknown profile 'fast'; valid: quick, thesis, ensem"):
         load_config("fast")
     with pytest.raises(ConfigError, match=r"--config .*nope\.toml: no such file"):
         load_config("quick", tmp_path / "nope.toml")
@@ -175,7 +188,7 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
         (["--set", "dagger.iterations=0"], "dagger.iterations: 0 is out of range; valid range "
          "[1, 100]"),
         (["--config", "missing.toml"], "--config missing.toml: no such file"),
-        (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis"),
+        (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
     ],
 )  # fmt: skip

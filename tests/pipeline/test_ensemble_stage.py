@@ -41,6 +41,13 @@ def test_members_are_seeded_loops_and_the_ensemble_is_evaluated(tmp_path: Path, 
     # a second run skips it; members = 1 disables it and removes what it left
     again = run_pipeline(cfg, out, until="ensemble")
     assert {s.name: s.status for s in again.stages}["ensemble"] == "skipped"
+    # the robustness stage flies it when asked (the ensemble itself is not redone)
+    rob = load_config("quick", tiny, ["ensemble.members=2", 'robustness.pilots=["ensemble"]'])
+    st = {s.name: s.status for s in run_pipeline(rob, out, until="robustness").stages}
+    assert st["ensemble"] == "skipped" and st["robustness"] == "done"
+    ev = loads((out / "robustness" / "ensemble-offsets-seed0" / "evaluation.json").read_text())
+    assert ev["policy"] == str(out / "ensemble") and ev["disturbance"]
+    assert next(iter(ev["grids"].values()))["n_runs"] == 1
     off = run_pipeline(load_config("quick", tiny), out, until="ensemble")
     assert {s.name: s.status for s in off.stages}["ensemble"] == "disabled"
     assert not (out / "ensemble").exists()

@@ -35,7 +35,11 @@ from typing import Any
 from pilotclone.errors import PilotcloneError
 
 #: The built-in profiles: name -> TOML file in ``pilotclone/pipeline/profiles``.
-PROFILES: dict[str, str] = {"quick": "quick.toml", "thesis": "thesis.toml"}
+PROFILES: dict[str, str] = {
+    "quick": "quick.toml",
+    "thesis": "thesis.toml",
+    "ensemble": "ensemble.toml",
+}
 #: Largest seed accepted (numpy and torch seeds are 32-bit here).
 MAX_SEED = 2**31 - 1
 
@@ -183,8 +187,9 @@ class RobustnessSection:
         ("offsets", "turbulence-light"), "presets (docs/robustness.md); NAME,NAME composes"
     )
     seeds: tuple[int, ...] = option((0,), "seeds of the disturbances", low=0, high=MAX_SEED)
-    pilots: tuple[str, ...] = option(("dagger",), "policies flown: dagger (final), train (BC)",
-                                     choices=("dagger", "train"))  # fmt: skip
+    pilots: tuple[str, ...] = option(("dagger",), "policies flown: dagger (final), train (BC), "
+                                     "ensemble (the [ensemble] stage's, members >= 2)",
+                                     choices=("dagger", "train", "ensemble"))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -432,6 +437,11 @@ def check(cfg: PipelineConfig) -> PipelineConfig:
             raise ConfigError(f"transfer.targets[{i}]: {e}") from None
     if cfg.robustness.disturbances and not (cfg.robustness.seeds and cfg.robustness.pilots):
         raise ConfigError("robustness: disturbances need at least one seed and one pilot")
+    if "ensemble" in cfg.robustness.pilots and cfg.ensemble.members < 2:
+        raise ConfigError(
+            "robustness.pilots: 'ensemble' flies the [ensemble] stage's pilot, which needs "
+            f"ensemble.members >= 2 (got {cfg.ensemble.members}); valid pilots then: dagger, train"
+        )
     from pilotclone.sim.disturbances import parse_disturbances
 
     for i, d in enumerate(cfg.robustness.disturbances):

@@ -466,7 +466,7 @@ STAGES: list[Stage] = [
     Stage("evaluate", "evaluation", ("aircraft", "evaluate"), ("dagger",),
           _fixed("evaluation"), run_evaluate),
     Stage("robustness", "robustness evaluation", ("aircraft", "robustness"),
-          ("train", "dagger"),
+          ("train", "dagger", "ensemble"),
           _fixed("robustness"), run_robustness,
           enabled=lambda cfg: bool(robustness_cases(cfg)), resumable=True),
     Stage("report", "report", ("report",),
