@@ -85,7 +85,7 @@ def test_grid_spec_error_is_a_value_error_and_a_pilotclone_error() -> None:
 
 def test_random_points_are_seeded_in_the_heldout_box_and_off_every_grid() -> None:
     p = resolve_points("random:44:0")
-    assert p.name == "random:44:0" and len(p.speeds_fps) == len(p.altitudes_ft) == 44
+    assert p.name == "random44-seed0" and len(p.speeds_fps) == len(p.altitudes_ft) == 44
     assert resolve_points("random:44:0") == p  # the same points every time
     assert resolve_points("random:44") == p  # the seed defaults to 0
     assert resolve_points("random:44:1").speeds_fps != p.speeds_fps

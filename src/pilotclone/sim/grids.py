@@ -103,11 +103,12 @@ def _parse_random(name: str) -> tuple[int, int]:
 
 def named_points(name: str) -> TrimPoints:
     """The trim points of a grid given by name: a registered grid (speed-major), or
-    ``random:N[:SEED]`` (:func:`random_points`; its name is kept as given, with the seed)."""
+    ``random:N[:SEED]`` (:func:`random_points`), reported as ``randomN-seedSEED`` (a name
+    that is also a file name: evaluations write ``<grid>_policy.parquet``)."""
     if name.startswith("random:"):
         n, seed = _parse_random(name)
         s, a = random_points(n, seed)
-        return TrimPoints(s.tolist(), a.tolist(), f"random:{n}:{seed}")
+        return TrimPoints(s.tolist(), a.tolist(), f"random{n}-seed{seed}")
     s, a = grid_points(*grid_axes(name))
     return TrimPoints(s.tolist(), a.tolist(), name)
 
