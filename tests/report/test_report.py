@@ -296,3 +296,44 @@ def test_a_transfer_folder_reports_its_variants_not_its_target_demos(
     kinds = {e.folder.relative_to(run).as_posix(): e.kind for e in found.evaluations}
     assert kinds["transfer/jsbsim-f16-surface/variant-a"] == "transfer"
     assert build_report(run).problems == []
+
+
+def test_the_goals_table_holds_each_pilot_to_its_goal(tiny_run: Path, tmp_path: Path) -> None:
+    """The held-out goals (learned pilot 95 %, transfer 90 %, moderate turbulence and offsets
+    90 % each): one row per evaluation of the goal's kind on heldout72; a composed disturbance
+    and other grids are not held to them."""
+    from pilotclone.sim.disturbances import parse_disturbances
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    rep = _json(run / "evaluation" / "evaluation.json")
+    (grid,) = rep["grids"].values()
+    n = grid["n_runs"]
+    ok_runs = [{**r, "success": True} for r in grid["runs"]]
+    bad_runs = [{**r, "success": False} for r in grid["runs"]]
+    cases = {
+        "evaluation": ({}, ok_runs),
+        "transfer": ({"aircraft": "jsbsim:f16"}, bad_runs),
+        "turb": ({"disturbance": parse_disturbances("turbulence-moderate").describe()}, ok_runs),
+        "off": ({"disturbance": parse_disturbances("offsets", seed=1).describe()}, bad_runs),
+        "both": ({"disturbance": parse_disturbances("offsets,turbulence-light").describe()},
+                 ok_runs),
+    }  # fmt: skip
+    for name, (change, runs) in cases.items():
+        if name != "evaluation":
+            shutil.copytree(run / "evaluation", run / name)
+        k = sum(r["success"] for r in runs)
+        g = {**grid, "runs": runs, "n_success": k, "success_rate": k / n}
+        (run / name / "evaluation.json").write_text(
+            json.dumps({**rep, **change, "grids": {"heldout72": g}})
+        )
+    page = parse_report(build_report(run).html)
+    goals = page.table("results", "Goals on heldout72")
+    got = {(r[0], r[1]): (r[2], r[3], r[4]) for r in goals.rows}
+    all_ok, none_ok = f"{n}/{n} (100\u00a0%)", f"0/{n} (0\u00a0%)"
+    assert got == {
+        ("learned pilot, held-out points", "evaluated policy (evaluation)"): (all_ok, "95%", "yes"),
+        ("transfer, the target's held-out points", "transfer (transfer)"): (none_ok, "90%", "no"),
+        ("robustness, moderate turbulence", "robustness (turb)"): (all_ok, "90%", "yes"),
+        ("robustness, initial offsets", "robustness (off)"): (none_ok, "90%", "no"),
+    }

@@ -37,6 +37,8 @@ class PilotEntry:
     kind: str  # "expert", "iteration", "evaluation", "transfer", "robustness"
     grids: dict[str, dict[str, Any]]
     note: str = ""
+    #: the preset names a robustness evaluation was flown in (empty otherwise)
+    disturbances: tuple[str, ...] = ()
 
 
 @dataclass
@@ -183,7 +185,10 @@ def collect_pilots(ctx: ReportContext) -> list[PilotEntry]:
             "transfer": "transfer",
             "robustness": "robustness",
         }[ev.kind] + f" ({ctx.label(ev.folder)})"
-        out.append(PilotEntry(name, ctx.label(ev.folder), ev.kind, ev.grids, note))
+        dist = rep.get("disturbance")
+        names = dist.get("names") or dist.get("disturbances") if isinstance(dist, dict) else None
+        presets = tuple(map(str, names)) if isinstance(names, list) else ()
+        out.append(PilotEntry(name, ctx.label(ev.folder), ev.kind, ev.grids, note, presets))
     return _distinct_grids(out)
 
 

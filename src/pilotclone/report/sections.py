@@ -61,6 +61,17 @@ SECTIONS: tuple[tuple[str, str], ...] = (
 VIEW_DECIMATION = 5
 #: The thesis' goal for the learned pilot on held-out trim points (issue 11's acceptance).
 TARGET_SUCCESS = 0.95
+#: The goals each pilot of a run is held to on ``heldout72``: (what, pilot kind, presets that
+#: must all be among the evaluation's disturbances, success goal). The transfer's is on the
+#: target aircraft's held-out points; robustness is asked under moderate turbulence and from
+#: the initial-offset preset, each on its own.
+GOALS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
+    ("learned pilot, held-out points", "evaluation", (), TARGET_SUCCESS),
+    ("transfer, the target's held-out points", "transfer", (), 0.90),
+    ("robustness, moderate turbulence", "robustness", ("turbulence-moderate",), 0.90),
+    ("robustness, initial offsets", "robustness", ("offsets",), 0.90),
+)
+GOAL_GRID = "heldout72"
 
 
 def _axis(values: Iterable[Any]) -> str:
@@ -402,6 +413,15 @@ def _results(ctx: ReportContext) -> list[str]:
         for p in ctx.pilots:
             if p.note:
                 body.append(para(f"{p.name}: {p.note}"))
+        goals = _goal_rows(ctx)
+        if goals:
+            body.append(
+                table(
+                    ("goal", "pilot", "success", "goal success", "met"),
+                    goals,
+                    caption=f"Goals on {GOAL_GRID}: each pilot of the run that one applies to",
+                )
+            )
     else:
         body.append(not_run("no pilot was flown and judged (demonstrations, DAgger or evaluation)"))
     trainings = [
@@ -456,6 +476,23 @@ def _results(ctx: ReportContext) -> list[str]:
     for g in ctx.run.daggers:
         body.append(ctx.fig(_progress_figure(ctx, g)))
     return body
+
+
+def _goal_rows(ctx: ReportContext) -> list[list[Any]]:
+    """One row per (goal, pilot) that applies: the pilot of the goal's kind evaluated on
+    :data:`GOAL_GRID` (in every preset the goal names), its success and whether it meets it."""
+    rows: list[list[Any]] = []
+    for what, kind, presets, goal in GOALS:
+        for p in ctx.pilots:
+            rep = p.grids.get(GOAL_GRID)
+            if p.kind != kind or rep is None or not set(presets) <= set(p.disturbances):
+                continue
+            if kind == "robustness" and set(p.disturbances) - set(presets):
+                continue  # a composed disturbance is not the goal's
+            n, ok = n_runs(rep), n_success(rep)
+            met = n > 0 and ok >= goal * n - 1e-9
+            rows.append([what, p.name, fraction(ok, n), f"{goal:.0%}", "yes" if met else "no"])
+    return rows
 
 
 def _iteration_success(rec: IterationRecord, grid: str) -> float | None:
