@@ -51,7 +51,7 @@ SLOW = (
 #: run elsewhere: tests/executors/test_bench_executors.py (needs Ray, starts its own);
 #: tests/learn/test_transfer.py (need JSBSim); tests/policy/test_ensemble.py; each parsed
 #: strictly there
-ELSEWHERE = ("bench executors", "transfer", "compare-models", "ensemble")
+ELSEWHERE = ("bench executors", "transfer", "compare-models", "ensemble", "sensitivity")
 
 
 def _strict(text: str):
