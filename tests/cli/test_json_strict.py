@@ -49,8 +49,8 @@ SLOW = (
     "bench transfer",
 )
 #: run elsewhere: tests/executors/test_bench_executors.py (needs Ray, starts its own);
-#: tests/learn/test_transfer.py (need JSBSim); tests/policy/test_ensemble.py; each parsed
-#: strictly there
+#: tests/learn/test_transfer.py (need JSBSim); tests/policy/test_ensemble.py;
+#: tests/evaluate/test_sensitivity.py; each parsed strictly there
 ELSEWHERE = ("bench executors", "transfer", "compare-models", "ensemble", "sensitivity")
 
 
