@@ -20,14 +20,15 @@ copycat problem").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import torch
 
-from pilotclone.data.windows import Runs, padded
+from pilotclone.data.windows import Runs
 from pilotclone.errors import PilotcloneError
+from pilotclone.learn.bc import WindowSet
 from pilotclone.policy.checkpoint import PolicyCheckpoint
 
 #: The policy's outputs, in order (normalised: throttle 0..1, surfaces -1..1).
@@ -93,8 +94,8 @@ def input_sensitivity(
 ) -> Sensitivity:
     """Sensitivities of the policy ``ckpt`` along ``runs`` (its feature set), over ``samples``
     windows drawn uniformly (with ``seed``) from the samples at ``t >= skip_s`` of every run
-    (every one of them when fewer). The windows are padded at the start exactly as training
-    and the runtime pad them."""
+    (every one of them when fewer; only the runs' training samples, ``runs.mask``). The windows
+    are built as training builds them (:class:`~pilotclone.learn.bc.WindowSet`)."""
     if runs.feature_set != ckpt.config.feature_set:
         raise SensitivityError(
             f"the runs have features {runs.feature_set!r}, the policy was trained on "
@@ -102,32 +103,30 @@ def input_sensitivity(
         )
     if samples < 1 or batch < 1:
         raise SensitivityError(f"samples and batch must be >= 1, got {samples} and {batch}")
-    w = ckpt.config.window
     n_runs, n_t, n_f = runs.features.shape
-    keep = np.broadcast_to(runs.time_s[None, :] >= skip_s, (n_runs, n_t))
-    run_idx, t_idx = np.nonzero(keep)
-    if run_idx.size == 0:
+    keep = runs.mask & (runs.time_s[None, :] >= skip_s)
+    if not keep.any():
         raise SensitivityError(f"no sample at t >= {skip_s} s in {n_runs} run(s) of {n_t} samples")
-    rng = np.random.default_rng(seed)
-    if run_idx.size > samples:
-        pick = np.sort(rng.choice(run_idx.size, size=samples, replace=False))
-        run_idx, t_idx = run_idx[pick], t_idx[pick]
-    data = padded(ckpt.scaler.transform(runs.features), w).astype(np.float32)  # (R, W-1+T, F)
-    rows = t_idx[:, None] + np.arange(w)[None, :]
+    # the windows exactly as training builds them (padded with each run's first sample)
+    ws = WindowSet.build(replace(runs, mask=keep), ckpt.scaler, ckpt.config.window)
+    idx = np.arange(len(ws))
+    if idx.size > samples:
+        idx = np.sort(np.random.default_rng(seed).choice(idx.size, size=samples, replace=False))
+    run_idx = ws.starts.numpy()[idx] // (n_t + ckpt.config.window - 1)
     model = ckpt.build()
     win_sum = np.zeros((len(COMMANDS), n_f))
     newest = np.zeros((len(COMMANDS), n_f))
     with torch.enable_grad():
-        for lo in range(0, run_idx.size, batch):
-            sl = slice(lo, lo + batch)
-            x = torch.from_numpy(data[run_idx[sl, None], rows[sl]]).requires_grad_(True)
+        for lo in range(0, idx.size, batch):
+            x, _ = ws.batch(torch.from_numpy(idx[lo : lo + batch]))
+            x = x.requires_grad_(True)
             y = model.act(x)
             for k in range(len(COMMANDS)):
                 (g,) = torch.autograd.grad(y[:, k].sum(), x, retain_graph=k < len(COMMANDS) - 1)
                 a = g.abs().numpy()
                 win_sum[k] += a.sum(axis=1).sum(axis=0)
                 newest[k] += a[:, -1].sum(axis=0)
-    n = run_idx.size
+    n = idx.size
     return Sensitivity(
         features=tuple(ckpt.features),
         window_sum=win_sum / n,
