@@ -185,9 +185,7 @@ def collect_pilots(ctx: ReportContext) -> list[PilotEntry]:
             "transfer": "transfer",
             "robustness": "robustness",
         }[ev.kind] + f" ({ctx.label(ev.folder)})"
-        dist = rep.get("disturbance")
-        names = dist.get("names") or dist.get("disturbances") if isinstance(dist, dict) else None
-        presets = tuple(map(str, names)) if isinstance(names, list) else ()
+        presets = _disturbance_names(rep.get("disturbance"))
         out.append(PilotEntry(name, ctx.label(ev.folder), ev.kind, ev.grids, note, presets))
     return _distinct_grids(out)
 
@@ -217,12 +215,17 @@ def _distinct_grids(pilots: list[PilotEntry]) -> list[PilotEntry]:
     return pilots
 
 
+def _disturbance_names(d: Any) -> tuple[str, ...]:
+    """The preset names of an evaluation's recorded ``disturbance`` (empty when none)."""
+    names = (d.get("names") or d.get("disturbances")) if isinstance(d, dict) else None
+    return tuple(map(str, names)) if isinstance(names, list) else ()
+
+
 def _describe_disturbance(d: Any) -> str:
-    if isinstance(d, dict):
-        names = d.get("names") or d.get("disturbances")
+    names = _disturbance_names(d)
+    if names:
         seed = d.get("seed")
-        if isinstance(names, list):
-            return ", ".join(map(str, names)) + (f" (seed {seed})" if seed is not None else "")
+        return ", ".join(names) + (f" (seed {seed})" if seed is not None else "")
     return strictjson.dumps(d, indent=None)
 
 

@@ -485,10 +485,9 @@ def _goal_rows(ctx: ReportContext) -> list[list[Any]]:
     for what, kind, presets, goal in GOALS:
         for p in ctx.pilots:
             rep = p.grids.get(GOAL_GRID)
-            if p.kind != kind or rep is None or not set(presets) <= set(p.disturbances):
+            # exactly the goal's presets: a composed disturbance is not the goal's
+            if p.kind != kind or rep is None or set(p.disturbances) != set(presets):
                 continue
-            if kind == "robustness" and set(p.disturbances) - set(presets):
-                continue  # a composed disturbance is not the goal's
             n, ok = n_runs(rep), n_success(rep)
             met = n > 0 and ok >= goal * n - 1e-9
             rows.append([what, p.name, fraction(ok, n), f"{goal:.0%}", "yes" if met else "no"])

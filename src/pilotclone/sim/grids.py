@@ -75,8 +75,9 @@ def grid_axes(name: str) -> tuple[np.ndarray, np.ndarray]:
 
 def random_points(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """``n`` trim points drawn uniformly in :data:`RANDOM_BOX` with ``seed`` (numpy's PCG64),
-    rounded to 0.1 ft/s and 1 ft so that they read back exactly from a table: off every named
-    grid, the same points on every machine."""
+    rounded to 0.1 ft/s and 1 ft so that they read back exactly from a table; the same points
+    on every machine. They fall between the named grids' points (a draw landing exactly on
+    one is possible but unlikely; ``random:44:0`` and ``random:44:1`` hold none)."""
     rng = np.random.default_rng(seed)
     (s0, s1), (a0, a1) = RANDOM_BOX
     s = np.round(rng.uniform(s0, s1, n), 1)
