@@ -93,3 +93,55 @@ def test_a_score_chooses_best_pt_and_survives_resume(small_demos: Path, tmp_path
     train(small_demos, tmp_path / "b", CFG, lim, score=score, stop_after_epochs=3)
     res_b = train(small_demos, tmp_path / "b", CFG, lim, score=score, resume=True)
     assert res_b.best_epoch == 2 and load_checkpoint(tmp_path / "b").training["epoch"] == 2
+
+
+def test_the_limit_weight_weighs_the_elevator_above_the_load_factor(small_demos: Path) -> None:
+    """Only the elevator's targets whose newest sample flies above ``limit_weight_from_g``
+    weigh more; the loss is then the weighted mean, the reported MSE the plain one."""
+    import dataclasses
+
+    import numpy as np
+
+    from pilotclone.data.features import feature_names
+    from pilotclone.data.windows import ACTUATORS, MinMaxScaler, load_runs
+    from pilotclone.learn.bc import WindowSet, _losses, evaluate_windows
+    from pilotclone.policy.model import CompositeLSTMAutoencoder
+
+    cfg = dataclasses.replace(CFG, feature_set="dcm20", limit_weight=3.0, limit_weight_from_g=2.0)
+    runs = load_runs(small_demos, "dcm20", F16().control_limits)
+    an = runs.features[..., feature_names("dcm20").index("an_g")][runs.mask]
+    above = an > 2.0
+    assert 0 < above.sum() < above.size  # the pull-through is above 2 g, the rest below
+    scaler = MinMaxScaler.fit(runs.features[runs.mask])
+    ws = WindowSet.build(runs, scaler, cfg.window, cfg)
+    w = ws.weights.numpy()
+    e = ACTUATORS.index("elevator")
+    np.testing.assert_array_equal(w[:, e], np.where(above, 4.0, 1.0))
+    assert (np.delete(w, e, axis=1) == 1.0).all()
+    assert WindowSet.build(runs, scaler, cfg.window).weights is None  # no config: none
+    assert WindowSet.build(runs, scaler, cfg.window, CFG).weights is None  # weight 0: none
+
+    torch.manual_seed(0)
+    model = CompositeLSTMAutoencoder(runs.features.shape[-1], cfg)
+    idx = torch.arange(len(ws))
+    x, y = ws.batch(idx)
+    loss, per_act, recon = _losses(model, x, y, cfg.recon_weight, ws.weights_of(idx))
+    with torch.no_grad():
+        sq = ((model(x)[0] - y) ** 2).double().numpy()
+    fit = sq.mean(axis=0)
+    fit[e] = (w[:, e] * sq[:, e]).sum() / w[:, e].sum()
+    loss, recon = float(loss.detach()), float(recon.detach())
+    assert loss == pytest.approx(fit.mean() + cfg.recon_weight * recon, rel=1e-5)
+    np.testing.assert_allclose(per_act.detach().numpy(), sq.mean(axis=0), rtol=1e-5)
+    ev = evaluate_windows(model, ws, cfg)
+    assert ev["loss"] == pytest.approx(loss, rel=1e-4)
+    assert ev["mse"]["elevator"] == pytest.approx(sq[:, e].mean(), rel=1e-4)
+
+
+def test_bad_limit_weights_are_refused() -> None:
+    with pytest.raises(ValueError, match="limit_weight must be a finite number >= 0"):
+        PolicyConfig(limit_weight=-1.0)
+    with pytest.raises(ValueError, match="limit_weight must be a finite number >= 0"):
+        PolicyConfig(limit_weight=float("nan"))
+    with pytest.raises(ValueError, match=r"limit_weight_from_g must lie in \(1, 20\) g"):
+        PolicyConfig(limit_weight_from_g=0.5)

@@ -16,6 +16,7 @@ from pilotclone.learn.bc import train
 from pilotclone.learn.critical import CriticalErrorFileError, read_critical_error
 from pilotclone.learn.dagger import CriticalData, DaggerConfig, DaggerError, run_dagger
 from pilotclone.policy import PolicyConfig
+from pilotclone.sim.gate import Envelope
 
 NET = PolicyConfig(window=10, hidden=8, pred_hidden=8, max_epochs=1, patience=5,
                    batch_size=256, lr=3e-3)  # fmt: skip
@@ -201,6 +202,19 @@ def test_offsets_are_validated() -> None:
         DaggerConfig(offsets=-1)
     with pytest.raises(DaggerError, match="guided gate reference"):
         DaggerConfig(offsets=1, reference="same-time")
+
+
+def test_the_envelope_guard_band_is_configured_and_validated() -> None:
+    env = DaggerConfig(guard_max_g=8.9, guard_back_g=0.3).envelope()
+    assert env.n_g == (Envelope().n_g[0], 8.9) and env.back_n_g == 0.3
+    assert env.alpha_deg == Envelope().alpha_deg  # the alpha band is the default's
+    assert DaggerConfig().envelope() == Envelope()  # the defaults are the gate's
+    with pytest.raises(DaggerError, match=r"guard_max_g -3\.0 .*increasing"):
+        DaggerConfig(guard_max_g=-3.0)
+    with pytest.raises(DaggerError, match="guard_max_g nan"):
+        DaggerConfig(guard_max_g=float("nan"))
+    with pytest.raises(DaggerError, match=r"guard_back_g 6\.0: .*empty band"):
+        DaggerConfig(guard_back_g=6.0)
 
 
 def test_a_round_with_offsets_flies_every_copy(bc_policy: Path, small_demos: Path, tmp_path):

@@ -131,7 +131,13 @@ def _over_puller(ac):
     return ExpertPilot(NDIRateController(ac, NDIConfig(n_max_g=10.5)), SplitS())
 
 
-def test_envelope_guard_hands_over_on_the_load_factor_the_rate_error_misses() -> None:
+@pytest.mark.parametrize(
+    "envelope", [Envelope(), Envelope(n_g=(-2.8, 8.9), back_n_g=0.3)], ids=["8.7-0.5", "8.9-0.3"]
+)
+def test_envelope_guard_hands_over_on_the_load_factor_the_rate_error_misses(
+    envelope: Envelope,
+) -> None:
+    top, back_at = envelope.n_g[1], envelope.n_g[1] - envelope.back_n_g
     ac = F16()
     trims = ac.trim_batch([900.0, 880.0], [10000.0, 11000.0])
     alone = rollout(ac, _over_puller(ac), trims)
@@ -150,20 +156,20 @@ def test_envelope_guard_hands_over_on_the_load_factor_the_rate_error_misses() ->
     plain, g0 = gated(None)
     assert (g0.hand_overs == 0).all()  # the rate error never sees it
     assert (np.nanmax(plain.load_factor, axis=1) > 9.5).all()
-    traj, gate = gated(Envelope())
+    traj, gate = gated(envelope)
     n, who = np.array(gate.n), np.array(gate.who)
     for b in range(2):
-        first = int(np.argmax(n[:, b] > 8.7))
-        assert n[:first, b].max() <= 8.7 and (who[:first, b] == LEARNER).all()
+        first = int(np.argmax(n[:, b] > top))
+        assert n[:first, b].max() <= top and (who[:first, b] == LEARNER).all()
         assert who[first, b] == EXPERT  # the step that left the band is the expert's
     assert (gate.hand_overs_envelope >= 1).all() and (gate.hand_overs_rate == 0).all()
     # the expert stops the pull: the over-puller's momentum still carries it a little over
     peak, peak_alone = np.nanmax(traj.load_factor, axis=1), np.nanmax(plain.load_factor, axis=1)
-    assert (peak < 9.2).all() and (peak < peak_alone - 1.0).all()
+    assert (peak < top + 0.5).all() and (peak < peak_alone - 1.0).all()
     # it hands back only inside the inner band
     back = (who[:-1] == EXPERT) & (who[1:] == LEARNER)
     t, b = np.nonzero(back)
-    assert (n[t + 1, b] <= 8.2 + 1e-12).all()
+    assert (n[t + 1, b] <= back_at + 1e-12).all()
 
 
 def test_bad_envelopes_are_refused() -> None:

@@ -87,6 +87,19 @@ def dagger(
         bool,
         typer.Option(help="The gate also hands over outside the load-factor / alpha band."),
     ] = True,
+    guard_max_g: Annotated[
+        float, typer.Option(help="Envelope guard: the expert takes over above this load factor, g.")
+    ] = 8.7,
+    guard_back_g: Annotated[
+        float, typer.Option(help="Envelope guard: hand back only this far inside the band, g.")
+    ] = 0.5,
+    limit_weight: Annotated[
+        float | None,
+        typer.Option(
+            help="Retraining: extra elevator loss weight on samples above 8 g (default: the "
+            "starting policy's own)."
+        ),
+    ] = None,
     recovery_limit: Annotated[
         float,
         typer.Option(help="Gate threshold from the recovery phase on, deg/s (0: the limit)."),
@@ -154,6 +167,9 @@ def dagger(
         hand_back=hand_back,
         reference=reference,
         envelope_guard=envelope_guard,
+        guard_max_g=guard_max_g,
+        guard_back_g=guard_back_g,
+        limit_weight=limit_weight,
         recovery_limit_dps=recovery_limit or None,
         lead_in_s=lead_in,
         beta0=beta0,

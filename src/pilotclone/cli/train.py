@@ -28,6 +28,10 @@ def train(
     include_failed: Annotated[
         bool, typer.Option(help="Train on runs the expert failed too.")
     ] = False,
+    limit_weight: Annotated[
+        float,
+        typer.Option(help="Extra elevator loss weight on samples above 8 g (0: none)."),
+    ] = 0.0,
     resume: Annotated[bool, typer.Option(help="Continue the run in OUT.")] = False,
 ) -> None:
     """Behaviour cloning: train the composite LSTM autoencoder on demonstrations."""
@@ -53,6 +57,7 @@ def train(
         lr=lr,
         seed=seed,
         include_failed=include_failed,
+        limit_weight=limit_weight,
     )
     limits = get_aircraft(manifest["spec"]["aircraft"]).control_limits
     cols = [

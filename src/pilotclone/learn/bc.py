@@ -75,16 +75,31 @@ class WindowSet:
     starts: torch.Tensor
     targets: torch.Tensor
     window: int
+    #: per-target loss weights (N, 4), or None: every target weighs the same
+    weights: torch.Tensor | None = None
 
     @classmethod
-    def build(cls, runs: Runs, scaler: MinMaxScaler, window: int) -> WindowSet:
+    def build(
+        cls, runs: Runs, scaler: MinMaxScaler, window: int, config: PolicyConfig | None = None
+    ) -> WindowSet:
+        """The windows of ``runs``; with a ``config`` whose ``limit_weight`` is > 0 the
+        elevator's target weighs ``1 + limit_weight`` where the window's newest sample flies
+        above ``limit_weight_from_g`` (its ``an_g`` feature, unscaled)."""
         f = padded(scaler.transform(runs.features), window)
         data = torch.from_numpy(f.reshape(-1, f.shape[-1]).astype(np.float32))
         starts = torch.from_numpy(
             window_index(runs.n_runs, runs.features.shape[1], window, runs.mask)
         )
         targets = torch.from_numpy(runs.targets[runs.mask].astype(np.float32))
-        return cls(data, starts, targets, window)
+        weights = None
+        if config is not None and config.limit_weight > 0:
+            an = runs.features[..., feature_names(runs.feature_set).index("an_g")][runs.mask]
+            w = np.ones((len(an), len(ACTUATORS)), dtype=np.float32)
+            w[:, ACTUATORS.index("elevator")] += config.limit_weight * (
+                an > config.limit_weight_from_g
+            )
+            weights = torch.from_numpy(w)
+        return cls(data, starts, targets, window, weights)
 
     def __len__(self) -> int:
         return int(self.starts.numel())
@@ -93,30 +108,52 @@ class WindowSet:
         rows = self.starts[idx][:, None] + torch.arange(self.window)[None, :]
         return self.data[rows], self.targets[idx]
 
+    def weights_of(self, idx: torch.Tensor) -> torch.Tensor | None:
+        return None if self.weights is None else self.weights[idx]
 
-def _losses(model: CompositeLSTMAutoencoder, x: torch.Tensor, y: torch.Tensor, w: float):
+
+def _losses(
+    model: CompositeLSTMAutoencoder,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    w: float,
+    weights: torch.Tensor | None = None,
+):
+    """The loss (per-actuator MSE, weighted by ``weights`` (N, 4) where given, plus ``w`` x
+    the reconstruction MSE), the unweighted per-actuator MSE and the reconstruction MSE."""
     pred, rec = model(x)
-    per_act = ((pred - y) ** 2).mean(dim=0)
+    sq = (pred - y) ** 2
+    per_act = sq.mean(dim=0)
+    fit = per_act if weights is None else (weights * sq).sum(dim=0) / weights.sum(dim=0)
     recon = ((rec - torch.flip(x, dims=[1])) ** 2).mean()
-    return per_act.mean() + w * recon, per_act, recon
+    return fit.mean() + w * recon, per_act, recon
 
 
 def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: PolicyConfig) -> dict:
     """Mean losses over a window set (no gradients)."""
     model.eval()
     tot = torch.zeros(4, dtype=torch.float64)
+    wsq = torch.zeros(4, dtype=torch.float64)
+    wsum = torch.zeros(4, dtype=torch.float64)
     rec_tot, n = 0.0, 0
     with torch.no_grad():
         for s in range(0, len(ws), 2048):
             idx = torch.arange(s, min(s + 2048, len(ws)))
             x, y = ws.batch(idx)
-            _, per_act, recon = _losses(model, x, y, cfg.recon_weight)
-            tot += per_act.double() * len(idx)
-            rec_tot += float(recon) * len(idx)
+            pred, rec = model(x)
+            sq = ((pred - y) ** 2).double()
+            wt = ws.weights_of(idx)
+            wt = torch.ones_like(sq) if wt is None else wt.double()
+            tot += sq.sum(dim=0)
+            wsq += (wt * sq).sum(dim=0)
+            wsum += wt.sum(dim=0)
+            rec_tot += float(((rec - torch.flip(x, dims=[1])) ** 2).mean()) * len(idx)
             n += len(idx)
     per = (tot / n).tolist()
+    # the loss is the training objective (weighted where the config weighs); "mse" is plain
+    fit = (wsq / wsum).tolist()
     return {
-        "loss": float(np.mean(per)) + cfg.recon_weight * rec_tot / n,
+        "loss": float(np.mean(fit)) + cfg.recon_weight * rec_tot / n,
         "mse": dict(zip(ACTUATORS, per)),
         "recon": rec_tot / n,
     }
@@ -193,9 +230,9 @@ def train(
             train_runs.features[train_runs.mask], fixed=scaler_ranges(config.feature_set)
         )
     w = config.window
-    ws_tr = WindowSet.build(train_runs, scaler, w)
-    ws_va = WindowSet.build(val_runs, scaler, w)
-    ws_te = WindowSet.build(test_runs, scaler, w)
+    ws_tr = WindowSet.build(train_runs, scaler, w, config)
+    ws_va = WindowSet.build(val_runs, scaler, w, config)
+    ws_te = WindowSet.build(test_runs, scaler, w, config)
     data_hash = content_hash([Path(data_dir) / "demos" / "demos.parquet", *map(Path, rounds)])
 
     torch.manual_seed(config.seed)
@@ -219,7 +256,7 @@ def train(
         if not last.is_file():
             raise TrainingError(f"{out}: nothing to resume (no checkpoints/last.pt)")
         blob = read_blob(last)
-        if blob["config"] != config.to_dict():
+        if _stored_config(blob["config"]) != config.to_dict():
             raise TrainingError(
                 f"{out}: --resume with a different config; the run was trained with "
                 f"{blob['config']}"
@@ -312,7 +349,7 @@ def train(
         for s in range(0, len(perm), config.batch_size):
             idx = perm[s : s + config.batch_size]
             x, y = ws_tr.batch(idx)
-            loss, per_act, _ = _losses(model, x, y, config.recon_weight)
+            loss, per_act, _ = _losses(model, x, y, config.recon_weight, ws_tr.weights_of(idx))
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -416,6 +453,12 @@ def _keys(runs: Runs) -> list[list[int]]:
     return [list(k) for k in runs.keys]
 
 
+def _stored_config(stored: Any) -> Any:
+    """A run's recorded config with the keys it lacks at their defaults (a key a run folder
+    lacks was written before the key existed, and meant its default)."""
+    return {**PolicyConfig().to_dict(), **stored} if isinstance(stored, dict) else stored
+
+
 def _check_init(init: PolicyCheckpoint, config: PolicyConfig) -> None:
     """A warm start needs the same network and features."""
     if init.members != 1:
@@ -480,9 +523,10 @@ def _check_folder(
             )
         return None
     started = _read_json(out / "config.json")
-    same = started.get("config") == config.to_dict() and started.get("data_hash") == data_hash
+    stored = _stored_config(started.get("config"))
+    same = stored == config.to_dict() and started.get("data_hash") == data_hash
     if not same and not (resume and (out / "checkpoints" / "last.pt").is_file()):
-        what = "config" if started.get("config") != config.to_dict() else "data"
+        what = "config" if stored != config.to_dict() else "data"
         raise TrainingError(
             f"{out}: holds a training run of another {what} (config.json: "
             f"{started.get('config')}, data {started.get('data')}); choose another --out, or "

@@ -71,7 +71,7 @@ from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
 from pilotclone.policy.runtime import PolicyPilot
 from pilotclone.sim.disturbances import InitialOffsets
 from pilotclone.sim.expert import ExpertPilot
-from pilotclone.sim.gate import REFERENCES, Envelope, GatedPilot
+from pilotclone.sim.gate import REFERENCES, Envelope, GatedPilot, GateError
 from pilotclone.sim.grids import spec_points
 from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
@@ -98,6 +98,10 @@ class DaggerConfig:
     reference: str = "guided"
     #: the gate also hands over outside the load-factor / alpha band (sim.gate.Envelope)
     envelope_guard: bool = True
+    #: the guard's upper load-factor band (g): the expert takes over above it ...
+    guard_max_g: float = 8.7
+    #: ... and hands back only this far (g) inside the band (sim.gate.Envelope.back_n_g)
+    guard_back_g: float = 0.5
     #: the gate's threshold from the expert's recovery phase on (deg/s; None: the critical
     #: limit throughout); default the verdict's final body-rate limit
     recovery_limit_dps: float | None = 10.0
@@ -111,6 +115,9 @@ class DaggerConfig:
     #: +-10 deg/s, speed +-5 %); 0: the trim points only (the thesis)
     offsets: int = 0
     warm_start: bool = True
+    #: the retrainings' extra elevator loss weight above ``PolicyConfig.limit_weight_from_g``
+    #: (None: the starting policy's own; see ``PolicyConfig.limit_weight``)
+    limit_weight: float | None = None
     #: training budget of each retraining (a warm start needs fewer epochs than BC)
     max_epochs: int = 10
     patience: int = 4
@@ -144,10 +151,24 @@ class DaggerConfig:
                 "offsets need the guided gate reference: the same-time reference is the "
                 "expert's flight from the trim point itself, which an offset start is not"
             )
+        try:
+            self.envelope()
+        except GateError as e:
+            raise DaggerError(
+                f"guard_max_g {self.guard_max_g} / guard_back_g {self.guard_back_g}: {e}"
+            ) from None
+        if self.limit_weight is not None and not 0.0 <= self.limit_weight < float("inf"):
+            raise DaggerError(f"limit_weight must be a finite number >= 0, got {self.limit_weight}")
         if not (self.margin > 0 and self.lead_in_s >= 0 and self.dart_noise >= 0):
             raise DaggerError("margin must be > 0, lead_in_s and dart_noise >= 0")
         if not 0.0 <= self.beta0 <= 1.0:
             raise DaggerError(f"beta0 must be in [0, 1], got {self.beta0}")
+
+    def envelope(self) -> Envelope:
+        """The envelope guard's bands: the default lower load factor and alpha bands, the
+        configured upper load factor and load-factor hand-back margin."""
+        lo = Envelope().n_g[0]
+        return Envelope(n_g=(lo, self.guard_max_g), back_n_g=self.guard_back_g)
 
     def beta(self, iteration: int) -> float:
         """The expert's share of classic DAgger's mixture at ``iteration`` (1-based)."""
@@ -316,7 +337,7 @@ def fly_round(
             hand_back=cfg.hand_back,
             reference=cfg.reference,
             expert_flight=expert_flight,
-            envelope=Envelope() if cfg.envelope_guard else None,
+            envelope=cfg.envelope() if cfg.envelope_guard else None,
             recovery_limit_dps=cfg.recovery_limit_dps,
         )
         traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
@@ -443,7 +464,8 @@ def run_dagger(
         old = json.loads(req_path.read_text())
         keep = {k: v for k, v in old.items() if k != "config"}
         now = {k: v for k, v in request.items() if k != "config"}
-        oc, nc = dict(old["config"]), cfg.to_dict()
+        # a key the loop's dagger.json lacks was written before it existed: its default
+        oc, nc = {**DaggerConfig().to_dict(), **old["config"]}, cfg.to_dict()
         oc.pop("iterations"), nc.pop("iterations")
         if keep != now or oc != nc:
             raise DaggerError(f"{out}: --resume with another request than the loop started with")
@@ -487,6 +509,9 @@ def run_dagger(
         pc = replace(
             current.config,
             max_epochs=cfg.max_epochs if cfg.warm_start else current.config.max_epochs,
+            limit_weight=(
+                current.config.limit_weight if cfg.limit_weight is None else cfg.limit_weight
+            ),
             # closed-loop selection flies every epoch: no early stop on the validation loss,
             # which does not rank closed-loop flights (it stopped a measured retraining at
             # epoch 6 of 10, its best flight at epoch 2)

@@ -107,6 +107,8 @@ class TrainSection:
     lr: float = option(1e-3, "Adam learning rate", low=0.0, high=1.0, low_open=True)
     seed: int = option(0, "seed of the network and the batches", low=0, high=MAX_SEED)
     include_failed: bool = option(False, "train on runs the expert failed too")
+    limit_weight: float = option(0.0, "extra elevator loss weight on samples above 8 g",
+                                 low=0.0, high=1000.0)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -136,6 +138,13 @@ class DaggerSection:
                               low=0.0, high=1.0, high_open=True)  # fmt: skip
     reference: str = option("guided", "gate reference", choices=("guided", "same-time"))
     envelope_guard: bool = option(True, "the gate also hands over outside the g / alpha band")
+    guard_max_g: float = option(8.7, "envelope guard: the expert takes over above this load "
+                                "factor, g", low=1.0, high=12.0, low_open=True)  # fmt: skip
+    guard_back_g: float = option(0.5, "envelope guard: hand back only this far inside the "
+                                 "band, g", low=0.0, high=5.0)  # fmt: skip
+    limit_weight: float = option(0.0, "retraining: extra elevator loss weight on samples "
+                                 "above 8 g (0: the trained policy's own)", low=0.0,
+                                 high=1000.0)  # fmt: skip
     recovery_limit_dps: float = option(10.0, "threshold from the recovery phase on, deg/s "
                                        "(0: the limit)", low=0.0, high=1000.0)  # fmt: skip
     lead_in_s: float = option(1.0, "seconds before a hand-over kept", low=0.0, high=30.0)

@@ -136,6 +136,7 @@ def policy_config(ctx: StageContext) -> Any:
         lr=t.lr,
         seed=t.seed,
         include_failed=t.include_failed,
+        limit_weight=t.limit_weight,
     )
 
 
@@ -211,6 +212,9 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
         hand_back=d.hand_back,
         reference=d.reference,
         envelope_guard=d.envelope_guard,
+        guard_max_g=d.guard_max_g,
+        guard_back_g=d.guard_back_g,
+        limit_weight=d.limit_weight or None,  # 0: the trained policy's own
         recovery_limit_dps=d.recovery_limit_dps or None,
         lead_in_s=d.lead_in_s,
         beta0=d.beta0,

@@ -46,6 +46,11 @@ class PolicyConfig:
     seed: int = 0
     split_seed: int = 0
     include_failed: bool = False
+    #: extra weight of the elevator's loss on samples flown above ``limit_weight_from_g``
+    #: (the load factor of the window's newest sample): there a small elevator error is a
+    #: large load-factor error (0: every sample weighs the same, the thesis)
+    limit_weight: float = 0.0
+    limit_weight_from_g: float = 8.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -63,6 +68,15 @@ class PolicyConfig:
                 raise ValueError(f"PolicyConfig.{name} must be an integer >= 1, got {v!r}")
         if not self.recon_weight >= 0 or not self.lr > 0:
             raise ValueError("PolicyConfig: recon_weight must be >= 0 and lr > 0")
+        if not (0.0 <= self.limit_weight < float("inf")):
+            raise ValueError(
+                f"PolicyConfig.limit_weight must be a finite number >= 0, got {self.limit_weight}"
+            )
+        if not (1.0 < self.limit_weight_from_g < 20.0):
+            raise ValueError(
+                "PolicyConfig.limit_weight_from_g must lie in (1, 20) g, got "
+                f"{self.limit_weight_from_g}"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)
