@@ -145,3 +145,21 @@ def test_bad_limit_weights_are_refused() -> None:
         PolicyConfig(limit_weight=float("nan"))
     with pytest.raises(ValueError, match=r"limit_weight_from_g must lie in \(1, 20\) g"):
         PolicyConfig(limit_weight_from_g=0.5)
+
+
+def test_a_run_recorded_before_a_config_key_existed_resumes(small_demos: Path, tmp_path) -> None:
+    """A run folder whose config.json lacks a key added since (here the limit weight) means
+    that key's default: it resumes; another value of the key is another config."""
+    import dataclasses
+
+    lim = F16().control_limits
+    out = tmp_path / "r"
+    train(small_demos, out, CFG, lim, stop_after_epochs=1)
+    meta = json.loads((out / "config.json").read_text())
+    for k in ("limit_weight", "limit_weight_from_g"):
+        del meta["config"][k]
+    (out / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(TrainingError, match="different config"):
+        train(small_demos, out, dataclasses.replace(CFG, limit_weight=2.0), lim, resume=True)
+    train(small_demos, out, CFG, lim, resume=True)
+    assert len(read_metrics(out)) == CFG.max_epochs
