@@ -125,7 +125,11 @@ def _cpu_s(pid: int) -> float:
 def test_a_killed_worker_is_reported_and_nothing_is_written(tmp_path: Path) -> None:
     out = tmp_path / "run"
     t0 = time.perf_counter()
-    proc = start(["cli", "demos", "--out", str(out), *DEMOS_ARGS, "--workers", "2"])
+    # 651 points, a few seconds of work for each worker: the four of DEMOS_ARGS are done
+    # within a tenth of a second of a worker's start-up, and a kill that lands after its
+    # chunk was handed back is no kill mid-work (seen once, the run then ended complete)
+    grid = ["--speeds", "600:900:10", "--altitudes", "10000:20000:500"]
+    proc = start(["cli", "demos", "--out", str(out), *grid, "--workers", "2"])
     # kill a worker that is running its chunk (an out-of-memory kill mid-work), not one still
     # starting its interpreter: a worker killed before it joined the pool can leave
     # ProcessPoolExecutor waiting for it forever (seen once in the full suite)
