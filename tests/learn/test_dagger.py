@@ -226,3 +226,17 @@ def test_a_round_with_offsets_flies_every_copy(bc_policy: Path, small_demos: Pat
     first = t.to_pandas().groupby("run_id")["vt_fps"].first().to_numpy()
     assert first[0] == pytest.approx(650.0) and first[1] == pytest.approx(800.0)
     assert not np.allclose(first[2:], [650.0, 800.0])
+
+
+def test_a_dart_round_is_flown_by_the_noisy_expert_throughout(
+    bc_policy: Path, small_demos: Path, one_loop: Path, tmp_path: Path
+) -> None:
+    """DART's rounds are the expert's flights (with noise), every sample labelled: the time
+    flown by the expert is all of it; a Limit-DAgger round's is a part."""
+    out = tmp_path / "dart"
+    run_dagger(bc_policy, small_demos, out, DaggerConfig(iterations=1, method="dart", **LOOP))
+    man = json.loads((out / "rounds" / "round-000.json").read_text())
+    assert man["pilot_names"] == ["expert+noise"] and man["expert_flown_fraction"] == 1.0
+    assert man["labels_aggregated"] == man["samples_flown"]
+    gated = json.loads((one_loop / "rounds" / "round-000.json").read_text())
+    assert 0.0 <= gated["expert_flown_fraction"] < 1.0

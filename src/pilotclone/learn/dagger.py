@@ -397,11 +397,10 @@ def write_round(
     data = write_table_atomic(
         table, rounds_dir / f"round-{k:03d}.parquet", {"round": k, "meta": traj.meta}
     )
-    names = traj.pilot_names
-    if "expert" in names:
-        flown_by_expert = traj.pilot == names.index("expert")
-    else:
-        flown_by_expert = np.zeros_like(mask)
+    # the expert flies: the gate's or the mixture's expert, and DART's noisy expert (which
+    # flies every sample: the learned pilot never does)
+    experts = [i for i, name in enumerate(traj.pilot_names) if name in ("expert", NoisyExpert.name)]
+    flown_by_expert = np.isin(traj.pilot, experts)
     manifest = {
         "round": k,
         "n_runs": traj.batch_size,
