@@ -121,12 +121,19 @@ def _losses(
 ):
     """The loss (per-actuator MSE, weighted by ``weights`` (N, 4) where given, plus ``w`` x
     the reconstruction MSE), the unweighted per-actuator MSE and the reconstruction MSE."""
-    pred, rec = model(x)
-    sq = (pred - y) ** 2
+    sq, recon = _errors(model, x, y)
     per_act = sq.mean(dim=0)
     fit = per_act if weights is None else (weights * sq).sum(dim=0) / weights.sum(dim=0)
-    recon = ((rec - torch.flip(x, dims=[1])) ** 2).mean()
     return fit.mean() + w * recon, per_act, recon
+
+
+def _errors(
+    model: CompositeLSTMAutoencoder, x: torch.Tensor, y: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The squared prediction errors (N, 4) and the reconstruction MSE (of the window
+    reversed) of a batch."""
+    pred, rec = model(x)
+    return (pred - y) ** 2, ((rec - torch.flip(x, dims=[1])) ** 2).mean()
 
 
 def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: PolicyConfig) -> dict:
@@ -140,14 +147,14 @@ def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: Policy
         for s in range(0, len(ws), 2048):
             idx = torch.arange(s, min(s + 2048, len(ws)))
             x, y = ws.batch(idx)
-            pred, rec = model(x)
-            sq = ((pred - y) ** 2).double()
+            sq, recon = _errors(model, x, y)
+            sq = sq.double()
             wt = ws.weights_of(idx)
             wt = torch.ones_like(sq) if wt is None else wt.double()
             tot += sq.sum(dim=0)
             wsq += (wt * sq).sum(dim=0)
             wsum += wt.sum(dim=0)
-            rec_tot += float(((rec - torch.flip(x, dims=[1])) ** 2).mean()) * len(idx)
+            rec_tot += float(recon) * len(idx)
             n += len(idx)
     per = (tot / n).tolist()
     # the loss is the training objective (weighted where the config weighs); "mse" is plain

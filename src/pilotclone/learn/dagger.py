@@ -99,9 +99,9 @@ class DaggerConfig:
     #: the gate also hands over outside the load-factor / alpha band (sim.gate.Envelope)
     envelope_guard: bool = True
     #: the guard's upper load-factor band (g): the expert takes over above it ...
-    guard_max_g: float = 8.7
+    guard_max_g: float = Envelope.n_g[1]
     #: ... and hands back only this far (g) inside the band (sim.gate.Envelope.back_n_g)
-    guard_back_g: float = 0.5
+    guard_back_g: float = Envelope.back_n_g
     #: the gate's threshold from the expert's recovery phase on (deg/s; None: the critical
     #: limit throughout); default the verdict's final body-rate limit
     recovery_limit_dps: float | None = 10.0
@@ -167,8 +167,7 @@ class DaggerConfig:
     def envelope(self) -> Envelope:
         """The envelope guard's bands: the default lower load factor and alpha bands, the
         configured upper load factor and load-factor hand-back margin."""
-        lo = Envelope().n_g[0]
-        return Envelope(n_g=(lo, self.guard_max_g), back_n_g=self.guard_back_g)
+        return Envelope(n_g=(Envelope.n_g[0], self.guard_max_g), back_n_g=self.guard_back_g)
 
     def beta(self, iteration: int) -> float:
         """The expert's share of classic DAgger's mixture at ``iteration`` (1-based)."""
