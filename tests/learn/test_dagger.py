@@ -12,6 +12,7 @@ import pytest
 
 from pilotclone.aircraft import F16
 from pilotclone.data.windows import Runs, load_runs, read_runs
+from pilotclone.errors import UnknownNameError
 from pilotclone.learn.bc import train
 from pilotclone.learn.critical import CriticalErrorFileError, read_critical_error
 from pilotclone.learn.dagger import CriticalData, DaggerConfig, DaggerError, run_dagger
@@ -226,6 +227,32 @@ def test_a_round_with_offsets_flies_every_copy(bc_policy: Path, small_demos: Pat
     first = t.to_pandas().groupby("run_id")["vt_fps"].first().to_numpy()
     assert first[0] == pytest.approx(650.0) and first[1] == pytest.approx(800.0)
     assert not np.allclose(first[2:], [650.0, 800.0])
+
+
+def test_a_round_flown_in_turbulence_records_it_and_differs_from_calm_air(
+    bc_policy: Path, small_demos: Path, one_loop: Path, tmp_path: Path
+) -> None:
+    cfg = DaggerConfig(iterations=1, round_disturbance="turbulence-moderate", **LOOP)
+    out = tmp_path / "turb"
+    run_dagger(bc_policy, small_demos, out, cfg)
+    man = json.loads((out / "rounds" / "round-000.json").read_text())
+    assert man["disturbance"]["names"] == ["turbulence-moderate"]
+    assert man["disturbance"]["seed"] == cfg.seed * 1000 + 1  # seeded per round
+    calm = json.loads((one_loop / "rounds" / "round-000.json").read_text())
+    assert "disturbance" not in calm
+    cols = ["run_id", "q_rps", "expert_elevator_deg"]
+    gust = pq.read_table(out / "rounds" / "round-000.parquet", columns=cols).to_pandas()
+    still = pq.read_table(one_loop / "rounds" / "round-000.parquet", columns=cols).to_pandas()
+    assert len(gust) == len(still)
+    # the gusts move the aircraft from the first samples on, and the expert answers them
+    assert not np.allclose(gust["q_rps"].to_numpy()[:50], still["q_rps"].to_numpy()[:50])
+    assert np.isfinite(gust["expert_elevator_deg"]).all()
+
+
+def test_only_turbulence_may_blow_in_a_round() -> None:
+    for bad in ("sensor-noise", "cg-aft", "offsets", "turbulence-gale"):
+        with pytest.raises(UnknownNameError, match="turbulence-light"):
+            DaggerConfig(round_disturbance=bad)
 
 
 def test_a_dart_round_is_flown_by_the_noisy_expert_throughout(

@@ -122,6 +122,13 @@ def dagger(
             "off the trim (attitude +-5 deg, rates +-10 deg/s, speed +-5 %); 0..16."
         ),
     ] = 0,
+    turbulence: Annotated[
+        str,
+        typer.Option(
+            help="Fly each round in this turbulence (turbulence-light|moderate|severe, seeded "
+            "per round; evaluation stays undisturbed) or none."
+        ),
+    ] = "none",
     from_scratch: Annotated[
         bool, typer.Option(help="Retrain from scratch instead of a warm start.")
     ] = False,
@@ -175,6 +182,7 @@ def dagger(
         beta0=beta0,
         dart_noise=noise,
         offsets=offsets,
+        round_disturbance="" if turbulence == "none" else turbulence,
         max_epochs=epochs,
         select=select,
         warm_start=not from_scratch,

@@ -69,14 +69,20 @@ from pilotclone.learn.bc import TrainingError, read_metrics, train
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
 from pilotclone.policy.runtime import PolicyPilot
-from pilotclone.sim.disturbances import InitialOffsets
+from pilotclone.sim.disturbances import InitialOffsets, parse_disturbances
 from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.gate import REFERENCES, Envelope, GatedPilot, GateError
 from pilotclone.sim.grids import spec_points
 from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
+from pilotclone.sim.turbulence import SEVERITIES
 
 METHODS = ("limit", "dagger", "dart")
+#: what a round may be flown in: turbulence only. It blows on the true aircraft, which the
+#: learned pilot and the expert both see as it is, so the expert's label is its command at the
+#: visited state; sensor errors would label states the expert did not see, and a cg shift would
+#: change the aircraft the pilot is trained for.
+ROUND_DISTURBANCES = tuple(f"turbulence-{s}" for s in SEVERITIES)
 SELECTIONS = ("closed-loop", "validation")
 
 
@@ -114,6 +120,10 @@ class DaggerConfig:
     #: the trim state (the ``offsets`` disturbance preset: attitude +-5 deg, body rates
     #: +-10 deg/s, speed +-5 %); 0: the trim points only (the thesis)
     offsets: int = 0
+    #: turbulence the rounds are flown in (a ``turbulence-*`` preset of sim.disturbances,
+    #: seeded per round; "" none, the thesis): the expert labels its gust corrections, the
+    #: learned pilot meets states its own flights seldom reach; evaluation stays undisturbed
+    round_disturbance: str = ""
     warm_start: bool = True
     #: the retrainings' extra elevator loss weight above ``PolicyConfig.limit_weight_from_g``
     #: (None: the starting policy's own; see ``PolicyConfig.limit_weight``)
@@ -151,6 +161,8 @@ class DaggerConfig:
                 "offsets need the guided gate reference: the same-time reference is the "
                 "expert's flight from the trim point itself, which an offset start is not"
             )
+        if self.round_disturbance not in ("", *ROUND_DISTURBANCES):
+            raise UnknownNameError("round disturbance", self.round_disturbance, ROUND_DISTURBANCES)
         try:
             self.envelope()
         except GateError as e:
@@ -325,6 +337,10 @@ def fly_round(
         trims, perturb = offset_starts(ac, trims, cfg.offsets, seed)
         expert_flight = None  # the guided reference needs none (checked by DaggerConfig)
         info["offsets"] = cfg.offsets
+    wind = None
+    if cfg.round_disturbance:
+        wind = parse_disturbances(cfg.round_disturbance, seed=seed)
+        info["disturbance"] = wind.describe()
     if method == "limit":
         if cfg.limit_dps is None:
             raise DaggerError("Limit-DAgger needs a critical limit: give limit_dps or a file")
@@ -339,19 +355,19 @@ def fly_round(
             envelope=cfg.envelope() if cfg.envelope_guard else None,
             recovery_limit_dps=cfg.recovery_limit_dps,
         )
-        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
+        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
         info["hand_overs"] = int(pilot.hand_overs.sum())
         info["hand_overs_envelope"] = int(pilot.hand_overs_envelope.sum())
         info["threshold_dps"] = pilot.threshold_dps
     elif method == "dagger":
         beta = cfg.beta(iteration)
         pilot = MixturePilot(PolicyPilot.for_aircraft(policy, ac), expert, beta, seed)
-        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
+        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
         info["beta"] = beta
         info["hand_overs"] = int(np.count_nonzero(np.diff(traj.pilot, axis=1) == 1))
     else:
         pilot = NoisyExpert(expert, cfg.dart_noise, seed)
-        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb)
+        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
         info["noise"] = cfg.dart_noise
         info["hand_overs"] = 0
     return traj, info

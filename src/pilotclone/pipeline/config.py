@@ -152,6 +152,10 @@ class DaggerSection:
     dart_noise: float = option(0.05, "DART: noise, fraction of limits", low=0.0, high=1.0)
     offsets: int = option(0, "extra runs per training point per round, from seeded offset "
                           "starts", low=0, high=16)  # fmt: skip
+    turbulence: str = option("none", "turbulence each round is flown in (evaluation stays "
+                             "undisturbed)",
+                             choices=("none", "turbulence-light", "turbulence-moderate",
+                                      "turbulence-severe"))  # fmt: skip
     epochs: int = option(10, "epoch limit of each retraining", low=1, high=100_000)
     select: str = option("closed-loop", "epoch kept from each retraining",
                          choices=("closed-loop", "validation"))  # fmt: skip
