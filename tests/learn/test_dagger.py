@@ -249,6 +249,53 @@ def test_a_round_flown_in_turbulence_records_it_and_differs_from_calm_air(
     assert np.isfinite(gust["expert_elevator_deg"]).all()
 
 
+def test_a_limit_plus_dart_round_holds_both_flights(
+    bc_policy: Path, small_demos: Path, tmp_path: Path
+) -> None:
+    """One round file: the gated runs (their critical data) then the noisy expert's runs from
+    the same starts (every sample); the two strategies' labels add up."""
+    both = tmp_path / "both"
+    run_dagger(
+        bc_policy, small_demos, both, DaggerConfig(iterations=1, method="limit+dart", **LOOP)
+    )
+    man = json.loads((both / "rounds" / "round-000.json").read_text())
+    assert man["n_runs"] == 4 and (man["runs_limit"], man["runs_dart"]) == (2, 2)
+    assert man["pilot_names"][-1] == "expert+noise" and "expert" in man["pilot_names"]
+    t = pq.read_table(both / "rounds" / "round-000.parquet").to_pandas()
+    dart = t[t["run_id"] >= 2]
+    assert dart["train_mask"].all()  # DART: every sample aggregated
+    assert (dart["pilot"] == "expert+noise").all()
+    gated = t[t["run_id"] < 2]
+    assert set(gated["pilot"]) <= {"policy", "expert"}
+    limit = tmp_path / "limit"
+    run_dagger(bc_policy, small_demos, limit, DaggerConfig(iterations=1, **LOOP))
+    alone = pq.read_table(limit / "rounds" / "round-000.parquet").to_pandas()
+    # the gated half is the Limit-DAgger round itself
+    assert np.array_equal(gated["train_mask"].to_numpy(), alone["train_mask"].to_numpy())
+    assert np.allclose(gated["q_rps"].to_numpy(), alone["q_rps"].to_numpy(), equal_nan=True)
+    assert man["labels_aggregated"] == int(alone["train_mask"].sum()) + len(dart)
+
+
+def test_joined_trajectories_keep_who_flew() -> None:
+    from pilotclone.learn.dagger import join_trajectories
+    from pilotclone.sim.trajectory import Trajectory
+
+    def traj(b: int, names: tuple[str, ...], who: int, aircraft: str = "f16") -> Trajectory:
+        z = np.zeros((b, 3))
+        return Trajectory(
+            np.arange(3) * 0.04, np.zeros((b, 3, 13)), np.zeros((b, 3, 4)), np.zeros((b, 3, 4)),
+            z, np.zeros((b, 3, 3)), np.full((b, 3), who), np.zeros((b, 3, 4)), names,
+            {"aircraft": aircraft, "trim_points": [{"i": i} for i in range(b)]},
+        )  # fmt: skip
+
+    j = join_trajectories(traj(2, ("learned", "expert"), 1), traj(1, ("expert+noise",), 0))
+    assert j.pilot_names == ("learned", "expert", "expert+noise") and j.batch_size == 3
+    assert j.pilot[:2].tolist() == [[1] * 3] * 2 and j.pilot[2].tolist() == [2] * 3
+    assert len(j.meta["trim_points"]) == 3
+    with pytest.raises(ValueError, match="different aircraft"):
+        join_trajectories(traj(1, ("expert",), 0), traj(1, ("expert",), 0, "jsbsim:f16"))
+
+
 def test_only_turbulence_may_blow_in_a_round() -> None:
     for bad in ("sensor-noise", "cg-aft", "offsets", "turbulence-gale"):
         with pytest.raises(UnknownNameError, match="turbulence-light"):

@@ -68,7 +68,10 @@ def dagger(
     policy: Annotated[Path, typer.Option(help="Starting policy (checkpoint or training run).")],
     demos: Annotated[Path, typer.Option(help="Run folder with demos/ (`pilotclone demos`).")],
     out: Annotated[Path, typer.Option(help="Folder of the loop (rounds, iterations).")],
-    method: Annotated[str, typer.Option(help="limit (Limit-DAgger), dagger or dart.")] = "limit",
+    method: Annotated[
+        str,
+        typer.Option(help="limit (Limit-DAgger), dagger, dart or limit+dart (both each round)."),
+    ] = "limit",
     iterations: Annotated[int, typer.Option(help="DAgger iterations.")] = 3,
     critical: Annotated[
         Path | None, typer.Option(help="critical_error.json (or its folder) for the gate.")
@@ -147,7 +150,7 @@ def dagger(
     from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
     from pilotclone.policy.checkpoint import load_checkpoint
 
-    if method == "limit" and critical is None and limit is None:
+    if method in ("limit", "limit+dart") and critical is None and limit is None:
         raise DaggerError(
             "Limit-DAgger needs the critical limit: --critical FILE (from `pilotclone "
             "critical-error`) or --limit DEG_PER_S"

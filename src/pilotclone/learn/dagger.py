@@ -22,6 +22,11 @@ Methods (the aggregation strategy is a small object, :data:`STRATEGIES`):
 * ``dart`` — noise-injected demonstrations (Laskey et al. 2017): the expert flies with
   Gaussian noise added to its surface commands (``dart_noise`` of each surface's limit); the
   labels are its clean commands; every sample aggregated. Needs no learned pilot in the loop.
+* ``limit+dart`` — both in every round: the gated learned pilot's flights (their critical
+  data) and the noisy expert's flights from the same starts (every sample), one round file,
+  the DART runs after the gated ones (:func:`join_trajectories`). DART's data cover the
+  expert's neighbourhood densely; the gate's show the expert correcting the learned pilot's
+  own errors (the load-factor guard's hand-overs among them), which DART's never do.
 
 On disk (``OUT``)::
 
@@ -77,7 +82,7 @@ from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
 from pilotclone.sim.turbulence import SEVERITIES
 
-METHODS = ("limit", "dagger", "dart")
+METHODS = ("limit", "dagger", "dart", "limit+dart")
 #: what a round may be flown in: turbulence only. It blows on the true aircraft, which the
 #: learned pilot and the expert both see as it is, so the expert's label is its command at the
 #: visited state; sensor errors would label states the expert did not see, and a cg shift would
@@ -286,6 +291,33 @@ class AllVisited:
 STRATEGIES = {"limit": CriticalData, "dagger": AllVisited, "dart": AllVisited}
 
 
+def join_trajectories(first: Trajectory, second: Trajectory) -> Trajectory:
+    """``first``'s runs then ``second``'s, one trajectory (same samples, same aircraft): the
+    pilot indices of ``second`` move past ``first``'s names, its names that ``first`` lacks are
+    appended; the per-run meta lists (trim points, phase, finished, diverged) are joined."""
+    if first.n_samples != second.n_samples or not np.array_equal(first.time_s, second.time_s):
+        raise ValueError("trajectories to join must share their sample times")
+    if first.meta.get("aircraft") != second.meta.get("aircraft"):
+        raise ValueError(
+            f"trajectories to join fly different aircraft: {first.meta.get('aircraft')!r}, "
+            f"{second.meta.get('aircraft')!r}"
+        )
+    names = list(first.pilot_names)
+    for n in second.pilot_names:
+        if n not in names:
+            names.append(n)
+    remap = np.array([names.index(n) for n in second.pilot_names], dtype=np.int8)
+    meta = dict(first.meta)
+    for key in ("trim_points", "phase", "finished", "diverged"):
+        if key in first.meta and key in second.meta:
+            meta[key] = list(first.meta[key]) + list(second.meta[key])
+    fields = ("states", "commands", "controls", "load_factor", "reference_rates",
+              "maneuver_rates", "expert_label")  # fmt: skip
+    cat = {f: np.concatenate([getattr(first, f), getattr(second, f)]) for f in fields}
+    pilot = np.concatenate([first.pilot, remap[second.pilot]])
+    return Trajectory(first.time_s, pilot=pilot, pilot_names=tuple(names), meta=meta, **cat)
+
+
 # --- the loop ---------------------------------------------------------------------------------
 @dataclass
 class DaggerResult:
@@ -326,9 +358,17 @@ def fly_round(
     iteration: int,
     expert_flight: Trajectory,
     controller: Any = None,
-) -> tuple[Trajectory, dict[str, Any]]:
-    """Fly one round of ``method``; the trajectory and what the gate/mixture did. The expert
-    flies ``controller`` (a rate controller; default the NDI expert on ``ac``)."""
+) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
+    """Fly one round of ``method``; the trajectory, the samples aggregated and what the
+    gate/mixture did. The expert flies ``controller`` (a rate controller; default the NDI
+    expert on ``ac``)."""
+    if method == "limit+dart":
+        gated, keep_g, info_g = fly_round("limit", cfg, policy, ac, trims, iteration,
+                                          expert_flight, controller)  # fmt: skip
+        noisy, keep_n, info_n = fly_round("dart", cfg, policy, ac, trims, iteration,
+                                          expert_flight, controller)  # fmt: skip
+        info = {**info_n, **info_g, "runs_limit": gated.batch_size, "runs_dart": noisy.batch_size}
+        return join_trajectories(gated, noisy), np.concatenate([keep_g, keep_n]), info
     expert = ExpertPilot(controller or NDIRateController(ac), SplitS())
     seed = cfg.seed * 1000 + iteration
     info: dict[str, Any] = {}
@@ -370,7 +410,8 @@ def fly_round(
         traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
         info["noise"] = cfg.dart_noise
         info["hand_overs"] = 0
-    return traj, info
+    args = {"lead_in_s": cfg.lead_in_s} if method == "limit" else {}
+    return traj, STRATEGIES[method](**args).select(traj), info
 
 
 def offset_starts(
@@ -514,8 +555,7 @@ def run_dagger(
             say(f"iteration {it}: round {k} complete, not flown again")
         else:
             say(f"iteration {it}: flying round {k} ({cfg.method})")
-            traj, info = fly_round(cfg.method, cfg, current, ac, trims, it, expert_flight)
-            mask = STRATEGIES[cfg.method](**_strategy_args(cfg)).select(traj)
+            traj, mask, info = fly_round(cfg.method, cfg, current, ac, trims, it, expert_flight)
             t_sim = time.perf_counter() - t0
             man = write_round(rounds_dir, k, traj, mask, {**info, "seconds": t_sim})
         train_dir = out / f"iter-{it}" / "train"
@@ -610,10 +650,6 @@ def closed_loop_score(
         return float(ev.n_success) - penalty
 
     return score
-
-
-def _strategy_args(cfg: DaggerConfig) -> dict[str, Any]:
-    return {"lead_in_s": cfg.lead_in_s} if cfg.method == "limit" else {}
 
 
 def _evaluate_row(

@@ -545,12 +545,11 @@ def _dagger_round(
     round's aggregated samples, and how many expert labels that added."""
     from pilotclone.data.expert_demos import expert_controller
     from pilotclone.data.windows import read_runs
-    from pilotclone.learn.dagger import CriticalData, DaggerConfig, fly_round, write_round
+    from pilotclone.learn.dagger import DaggerConfig, fly_round, write_round
 
     dcfg = DaggerConfig(limit_dps=cfg.dagger_limit_dps, iterations=1, seed=cfg.seed)
     ctl = expert_controller(ac, expert, schedule=schedule)
-    traj, info = fly_round("limit", dcfg, ckpt, ac, trims, 1, reference, controller=ctl)
-    mask = CriticalData(dcfg.lead_in_s).select(traj)
+    traj, mask, info = fly_round("limit", dcfg, ckpt, ac, trims, 1, reference, controller=ctl)
     man = write_round(rounds_dir, 0, traj, mask, info)
     rnd = read_runs(rounds_dir / "round-000.parquet", ckpt.config.feature_set,
                     ac.control_limits, round_index=0)  # fmt: skip

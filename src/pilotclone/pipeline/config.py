@@ -128,7 +128,9 @@ class DaggerSection:
     """``pilotclone dagger``: the main DAgger loop
     (:class:`~pilotclone.learn.dagger.DaggerConfig`)."""
 
-    method: str = option("limit", "DAgger method", choices=("limit", "dagger", "dart"))
+    method: str = option(
+        "limit", "DAgger method", choices=("limit", "dagger", "dart", "limit+dart")
+    )
     iterations: int = option(3, "DAgger iterations", low=1, high=100)
     limit_dps: float = option(0.0, "gate limit, deg/s (0: the critical stage's)", low=0.0,
                               high=1000.0)  # fmt: skip

@@ -49,7 +49,12 @@ DEMO_FIGURES = {
 #: How the report names the run folder itself among its stages' folders.
 ROOT_LABEL = "(run folder)"
 #: DAgger methods by the name ``pilotclone dagger --method`` takes.
-METHOD_LABELS = {"limit": "Limit-DAgger", "dagger": "DAgger", "dart": "DART"}
+METHOD_LABELS = {
+    "limit": "Limit-DAgger",
+    "dagger": "DAgger",
+    "dart": "DART",
+    "limit+dart": "Limit-DAgger + DART",
+}
 
 
 class ReportInputError(PilotcloneError, ValueError):
