@@ -75,7 +75,15 @@ def test_ensemble_profile_is_the_measured_ensemble() -> None:
     assert "ensemble" in c.robustness.pilots and c.baselines.methods == ()
 
 
-@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble"])
+def test_dart_profile_is_the_measured_dart_loop() -> None:
+    # README "DART with two offset starts": the thesis' setup, the loop DART with offsets 2
+    c, t = load_config("dart"), load_config("thesis")
+    assert (c.train, c.demos, c.critical) == (t.train, t.demos, t.critical)
+    assert c.dagger == replace(t.dagger, method="dart", offsets=2)
+    assert c.ensemble.members == 1 and c.baselines.methods == ()
+
+
+@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble", "dart"])
 def test_toml_round_trip(profile: str, tiny: Path) -> None:
     for cfg in (load_config(profile), load_config(profile, tiny)):
         text = to_toml(cfg, "header\nline two")
@@ -188,7 +196,7 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
         (["--set", "dagger.iterations=0"], "dagger.iterations: 0 is out of range; valid range "
          "[1, 100]"),
         (["--config", "missing.toml"], "--config missing.toml: no such file"),
-        (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble"),
+        (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble, dart"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
     ],
 )  # fmt: skip

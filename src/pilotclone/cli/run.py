@@ -52,7 +52,7 @@ def _reporter(progress: Any, console: Any) -> Any:
 def run(
     out: Annotated[Path, typer.Option(help="Run folder (e.g. runs/NAME).")],
     profile: Annotated[
-        str, typer.Option(help="Built-in profile: quick (make run) or thesis.")
+        str, typer.Option(help="Built-in profile: quick (make run), thesis, ensemble or dart.")
     ] = "quick",
     config: Annotated[
         Path | None,

@@ -39,6 +39,7 @@ PROFILES: dict[str, str] = {
     "quick": "quick.toml",
     "thesis": "thesis.toml",
     "ensemble": "ensemble.toml",
+    "dart": "dart.toml",
 }
 #: Largest seed accepted (numpy and torch seeds are 32-bit here).
 MAX_SEED = 2**31 - 1
