@@ -297,9 +297,20 @@ def test_joined_trajectories_keep_who_flew() -> None:
 
 
 def test_only_turbulence_may_blow_in_a_round() -> None:
-    for bad in ("sensor-noise", "cg-aft", "offsets", "turbulence-gale"):
-        with pytest.raises(UnknownNameError, match="turbulence-light"):
+    for bad in ("sensor-noise", "cg-aft", "offsets", "turbulence-gale", ""):
+        with pytest.raises(UnknownNameError, match="valid: none, turbulence-light"):
             DaggerConfig(round_disturbance=bad)
+
+
+def test_the_pipeline_offers_the_loops_methods_and_round_turbulence() -> None:
+    from dataclasses import fields
+
+    from pilotclone.learn.dagger import METHODS, ROUND_DISTURBANCES
+    from pilotclone.pipeline.config import DaggerSection
+
+    choices = {f.name: f.metadata.get("choices") for f in fields(DaggerSection)}
+    assert tuple(choices["method"]) == METHODS
+    assert tuple(choices["turbulence"]) == ("none", *ROUND_DISTURBANCES)
 
 
 def test_a_dart_round_is_flown_by_the_noisy_expert_throughout(

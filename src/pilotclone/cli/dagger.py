@@ -185,7 +185,7 @@ def dagger(
         beta0=beta0,
         dart_noise=noise,
         offsets=offsets,
-        round_disturbance="" if turbulence == "none" else turbulence,
+        round_disturbance=turbulence,
         max_epochs=epochs,
         select=select,
         warm_start=not from_scratch,

@@ -126,9 +126,9 @@ class DaggerConfig:
     #: +-10 deg/s, speed +-5 %); 0: the trim points only (the thesis)
     offsets: int = 0
     #: turbulence the rounds are flown in (a ``turbulence-*`` preset of sim.disturbances,
-    #: seeded per round; "" none, the thesis): the expert labels its gust corrections, the
+    #: seeded per round; "none", the thesis): the expert labels its gust corrections, the
     #: learned pilot meets states its own flights seldom reach; evaluation stays undisturbed
-    round_disturbance: str = ""
+    round_disturbance: str = "none"
     warm_start: bool = True
     #: the retrainings' extra elevator loss weight above ``PolicyConfig.limit_weight_from_g``
     #: (None: the starting policy's own; see ``PolicyConfig.limit_weight``)
@@ -166,8 +166,10 @@ class DaggerConfig:
                 "offsets need the guided gate reference: the same-time reference is the "
                 "expert's flight from the trim point itself, which an offset start is not"
             )
-        if self.round_disturbance not in ("", *ROUND_DISTURBANCES):
-            raise UnknownNameError("round disturbance", self.round_disturbance, ROUND_DISTURBANCES)
+        if self.round_disturbance not in ("none", *ROUND_DISTURBANCES):
+            raise UnknownNameError(
+                "round disturbance", self.round_disturbance, ("none", *ROUND_DISTURBANCES)
+            )
         try:
             self.envelope()
         except GateError as e:
@@ -378,7 +380,7 @@ def fly_round(
         expert_flight = None  # the guided reference needs none (checked by DaggerConfig)
         info["offsets"] = cfg.offsets
     wind = None
-    if cfg.round_disturbance:
+    if cfg.round_disturbance != "none":
         wind = parse_disturbances(cfg.round_disturbance, seed=seed)
         info["disturbance"] = wind.describe()
     if method == "limit":

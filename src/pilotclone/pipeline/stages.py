@@ -220,7 +220,7 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
         beta0=d.beta0,
         dart_noise=d.dart_noise,
         offsets=d.offsets,
-        round_disturbance="" if d.turbulence == "none" else d.turbulence,
+        round_disturbance=d.turbulence,
         max_epochs=d.epochs,
         select=d.select,
         warm_start=not d.from_scratch,
