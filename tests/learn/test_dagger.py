@@ -325,3 +325,55 @@ def test_a_dart_round_is_flown_by_the_noisy_expert_throughout(
     assert man["labels_aggregated"] == man["samples_flown"]
     gated = json.loads((one_loop / "rounds" / "round-000.json").read_text())
     assert 0.0 <= gated["expert_flown_fraction"] < 1.0
+
+
+@pytest.fixture(scope="module")
+def demos_8g(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Three points (LOOP's training points and one between) flown by an expert that holds
+    8 g."""
+    from pilotclone.data.demos import DemoSpec, generate_demos, write_demos
+
+    out = tmp_path_factory.mktemp("demos8g")
+    spec = DemoSpec((650.0, 725.0, 800.0), (12000.0,) * 3, expert="ndi:max-g=8")
+    write_demos(generate_demos(spec), out)
+    return out
+
+
+def test_the_loop_labels_with_the_demonstrations_expert(
+    bc_policy: Path, demos_8g: Path, tmp_path: Path
+) -> None:
+    """The rounds are flown and labelled by the demonstrations' expert: with ``ndi:max-g=8``
+    the noisy expert of a DART round pulls about half a g less than the default (8.5 g)
+    expert does from the same points (the noise adds some 0.4 g to either)."""
+    cols = ["an_g", "expert_elevator_deg"]
+    top = {}
+    for name, demos in (("8g", demos_8g), ("default", None)):
+        out = tmp_path / name
+        cfg = DaggerConfig(iterations=1, method="dart", **LOOP)
+        if demos is None:
+            from pilotclone.data.demos import DemoSpec, generate_demos, write_demos
+
+            demos = tmp_path / "demos"
+            write_demos(generate_demos(DemoSpec((650.0, 725.0, 800.0), (12000.0,) * 3)), demos)
+        run_dagger(bc_policy, demos, out, cfg)
+        t = pq.read_table(out / "rounds" / "round-000.parquet", columns=cols)
+        top[name] = max(t.column("an_g").to_pylist())
+        assert json.loads((out / "dagger.json").read_text())["expert"] == (
+            "ndi:max-g=8" if name == "8g" else "ndi"
+        )
+    assert top["default"] - top["8g"] > 0.3  # measured: 8.42 against 8.88 g
+
+
+def test_a_policy_of_another_experts_demonstrations_is_refused(
+    bc_policy: Path, demos_8g: Path, tmp_path: Path
+) -> None:
+    from typer.testing import CliRunner
+
+    from pilotclone.cli import app
+
+    out = tmp_path / "d"
+    args = ["dagger", "--policy", str(bc_policy), "--demos", str(demos_8g), "--out", str(out),
+            "--limit", "20", "--iterations", "1"]  # fmt: skip
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code != 0
+    assert "expert: 'ndi' -> 'ndi:max-g=8'" in r.output and not out.exists()

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from pilotclone import strictjson
-from pilotclone.cli.demos import ExecutorName, RayAddress, open_executor
+from pilotclone.cli.demos import ExecutorName, Expert, RayAddress, open_executor
 from pilotclone.cli.errors import user_errors
 from pilotclone.cli.options import Aircraft, AllowContextMismatch, AsJson, Seed, Workers, Xcg
 
@@ -28,6 +28,7 @@ def critical_error(
     workers: Workers = 1,
     executor: ExecutorName = "local",
     ray_address: RayAddress = None,
+    expert: Expert = "ndi",
 ) -> None:
     """Find the largest body-rate error the expert recovers from, per phase and overall."""
     from pilotclone.aircraft import get_aircraft
@@ -51,6 +52,7 @@ def critical_error(
             max_error_dps=max_error,
             grid_name=pts.name,
             executor=ex,
+            expert=expert,
         )
     path = ce.write(out)
     if as_json:
@@ -143,9 +145,10 @@ def dagger(
 ) -> None:
     """Limit-DAgger (and classic DAgger / DART): fly, aggregate, retrain, evaluate. The
     starting policy is refused on another aircraft, xcg, sample period, control mode or
-    expert (the loop's labels are the NDI expert's) than it was trained in, unless
-    --allow-context-mismatch."""
+    expert (the loop's labels are those of the demonstrations' expert) than it was trained
+    in, unless --allow-context-mismatch."""
     from pilotclone.data.demos import load_manifest
+    from pilotclone.data.expert_demos import check_expert
     from pilotclone.learn.critical import read_critical_error
     from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
     from pilotclone.policy.checkpoint import load_checkpoint
@@ -155,8 +158,12 @@ def dagger(
             "Limit-DAgger needs the critical limit: --critical FILE (from `pilotclone "
             "critical-error`) or --limit DEG_PER_S"
         )
+    # the loop's expert (learn.dagger.run_dagger) is the demonstrations': it labels the rounds
+    who = check_expert(load_manifest(demos)["spec"].get("expert") or "ndi")
     if critical is not None:
-        limit = read_critical_error(critical, aircraft=aircraft, maneuver="split-s").limit_dps
+        limit = read_critical_error(
+            critical, aircraft=aircraft, maneuver="split-s", expert=who
+        ).limit_dps
     from pilotclone.aircraft import get_aircraft
     from pilotclone.policy.context import check_policy_context
 
@@ -165,10 +172,9 @@ def dagger(
         load_checkpoint(policy),
         get_aircraft(aircraft, xcg=xcg),
         allow_mismatch=allow_context_mismatch,
-        expert="ndi",  # the loop's expert (learn.dagger.fly_round) labels the rounds
+        expert=who,
         where=policy,
     )
-    load_manifest(demos)
     cfg = DaggerConfig(
         method=method,
         iterations=iterations,

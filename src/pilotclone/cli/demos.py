@@ -30,7 +30,8 @@ Expert = Annotated[
     str,
     typer.Option(
         help="The expert's rate controller: ndi (inverts the model's equations) or indi "
-        "(measured accelerations and an identified control effectiveness; docs/indi.md)."
+        "(measured accelerations and an identified control effectiveness; docs/indi.md); "
+        "NAME:max-g=G sets the load-factor limit of its envelope protection (default 8.5 g)."
     ),
 ]
 #: ``--executor`` and ``--ray-address`` (pilotclone.executors; docs/executors.md)
@@ -72,10 +73,10 @@ def fly_with_progress(
     from rich.progress import Progress
 
     from pilotclone.data.demos import generate_demos as generate_ndi_demos
-    from pilotclone.data.expert_demos import ExpertDemosError, spec_expert
+    from pilotclone.data.expert_demos import ExpertDemosError, expert_kind, spec_expert
     from pilotclone.data.expert_demos import generate_expert_demos as generate_demos
 
-    if executor is not None and executor.name != "local" and spec_expert(spec) != "ndi":
+    if executor is not None and executor.name != "local" and expert_kind(spec.expert) != "ndi":
         raise ExpertDemosError(
             f"the {spec_expert(spec).upper()} expert flies its demonstrations in one process "
             f"(one batch); drop --executor {executor.name}"
@@ -88,7 +89,7 @@ def fly_with_progress(
         def tick(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        if executor is not None and spec_expert(spec) == "ndi":
+        if executor is not None and expert_kind(spec.expert) == "ndi":
             return generate_ndi_demos(spec, strict=strict, progress=tick, executor=executor)
         return generate_demos(spec, workers=workers, strict=strict, progress=tick)
 

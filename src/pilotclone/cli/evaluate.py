@@ -94,7 +94,8 @@ def evaluate(
         if expert != "ndi":
             raise ValueError(
                 "--expert chooses the expert flown with --pilot expert; a --policy is compared "
-                "with the aircraft's expert (NDI where it has equations of motion, else INDI)"
+                "with the expert it was trained on (its flight context), or the aircraft's own "
+                "(NDI where it has equations of motion, else INDI)"
             )
         args = (policy, aircraft, xcg, grid, speeds, altitudes, save, as_json)
         if dist is not None:
@@ -126,7 +127,7 @@ def evaluate(
     if save is not None:
         write_demos(res, save)
     who = spec_expert(spec)
-    report = expert_report(res, pilot=pilot if who == "ndi" else f"{pilot} ({who.upper()})")
+    report = expert_report(res, pilot=_expert_label(pilot, who))
     report["expert"] = who
     typer.echo(strictjson.dumps(report, indent=2) if as_json else format_expert_summary(report))
 
@@ -186,6 +187,13 @@ def evaluate_policy(
     typer.echo(strictjson.dumps(report, indent=2) if as_json else text)
 
 
+def _expert_label(pilot: str, who: str) -> str:
+    """``expert`` for the default NDI expert, else ``expert (INDI)``, ``expert (ndi:max-g=8)``."""
+    if who == "ndi":
+        return pilot
+    return f"{pilot} ({who.upper() if who == 'indi' else who})"
+
+
 def _disturbance_line(dist: Disturbances) -> str:
     return f"disturbances: {', '.join(dist.names)} (seed {dist.seed})"
 
@@ -196,7 +204,7 @@ def evaluate_expert_disturbed(
     """``evaluate --disturbance`` for the expert: the guided expert flown once in ``dist`` on
     its plant, judged by the verdict; ``--save DIR`` writes ``DIR/expert.parquet``."""
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.data.expert_demos import expert_controller, spec_expert
+    from pilotclone.data.expert_demos import expert_controller, expert_kind, spec_expert
     from pilotclone.data.files import write_trajectory
     from pilotclone.evaluate.closed_loop import expert_reference, trim_points
     from pilotclone.evaluate.summary import format_expert_summary
@@ -213,11 +221,11 @@ def evaluate_expert_disturbed(
     nominal = get_aircraft(spec.aircraft, xcg=spec.xcg)
     who = spec_expert(spec)
     # INDI's table is identified on the nominal aircraft: the expert does not know the plant
-    ctl = None if who == "ndi" else expert_controller(nominal, who)
+    ctl = None if expert_kind(who) == "ndi" else expert_controller(nominal, who)
     ac = dist.plant(nominal)
     trims, skipped = trim_points(ac, list(spec.speeds_fps), list(spec.altitudes_ft))
     if ctl is None:
-        flown = expert_reference(ac, trims, disturbance=dist)
+        flown = expert_reference(ac, trims, disturbance=dist, expert=who)
     else:
         pilot = ExpertPilot(ctl, SplitS())
         flown = rollout(ac, pilot, trims, maneuver="split-s", disturbance=dist)
@@ -235,7 +243,7 @@ def evaluate_expert_disturbed(
         )
     ok = [r["success"] for r in runs]
     report = {
-        "pilot": "expert" if who == "ndi" else f"expert ({who.upper()})",
+        "pilot": _expert_label("expert", who),
         "expert": who,
         "aircraft": spec.aircraft,
         "maneuver": spec.maneuver,

@@ -216,10 +216,11 @@ def generate_demos(
     A point outside the model's range or that cannot be trimmed is reported by name in
     ``skipped``; with ``strict`` it raises :class:`TrimError` instead.
     """
+    from pilotclone.data.expert_demos import expert_kind
     from pilotclone.executors import LocalExecutor, WorkerDiedError, split_chunks
 
     schedule = None
-    if spec.expert == "indi":
+    if expert_kind(spec.expert) == "indi":
         from pilotclone.aircraft import get_aircraft
         from pilotclone.control.identify import load_or_identify
 

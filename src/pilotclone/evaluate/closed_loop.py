@@ -17,7 +17,6 @@ import numpy as np
 
 from pilotclone.aircraft import get_aircraft
 from pilotclone.aircraft.base import Aircraft, TrimPoint
-from pilotclone.control import NDIRateController
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.maneuvers.split_s import TRACK_PHASES, ManeuverVerdict, track_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint
@@ -224,20 +223,49 @@ def trim_points(
     return [p for p in pts if p is not None], skipped
 
 
+def default_expert(aircraft: Aircraft) -> str:
+    """The aircraft's own expert: NDI where it offers its equations of motion, else INDI."""
+    from pilotclone.aircraft.base import has_equations
+
+    return "ndi" if has_equations(aircraft) else "indi"
+
+
+def reference_expert(ckpt: PolicyCheckpoint | OnnxPolicy, aircraft: Aircraft) -> str:
+    """The expert a policy is compared with on ``aircraft``: the one whose labels it was
+    trained on (its flight context's ``expert``, load-factor limit included), where that
+    expert can fly the aircraft; else the aircraft's own (:func:`default_expert`: an NDI
+    expert needs the equations of motion; a checkpoint that records no expert gets the
+    default)."""
+    from pilotclone.data.expert_demos import parse_expert
+    from pilotclone.errors import UnknownNameError
+    from pilotclone.policy.context import context_of
+
+    own = default_expert(aircraft)
+    name = str(context_of(ckpt).get("expert") or "")
+    try:
+        who = parse_expert(name) if name else None
+    except (UnknownNameError, ValueError):
+        return own  # a context written by another version: compare with the aircraft's own
+    if who is None or (who.kind == "ndi" and own != "ndi"):
+        return own
+    return who.name
+
+
 def expert_reference(
-    aircraft: Aircraft, trims: list[TrimPoint], *, disturbance: Disturbances | None = None
+    aircraft: Aircraft,
+    trims: list[TrimPoint],
+    *,
+    disturbance: Disturbances | None = None,
+    expert: str | None = None,
 ) -> Trajectory:
     """The guided expert's Split-S from ``trims``: the reference every pilot is compared with
-    (flown in ``disturbance``, if given). The expert is NDI where the aircraft offers its
-    equations of motion, else INDI (a JSBSim aircraft; its identified table from the cache)."""
-    from pilotclone.aircraft.base import has_equations
+    (flown in ``disturbance``, if given). ``expert`` names it
+    (:func:`~pilotclone.data.expert_demos.parse_expert`, e.g. ``ndi:max-g=8``); by default
+    the aircraft's own (:func:`default_expert`: NDI where the aircraft offers its equations of
+    motion, else INDI, its identified table from the cache)."""
     from pilotclone.data.expert_demos import expert_controller
 
-    ctl = (
-        NDIRateController(aircraft)
-        if has_equations(aircraft)
-        else expert_controller(aircraft, "indi")
-    )
+    ctl = expert_controller(aircraft, expert or default_expert(aircraft))
     return rollout(
         aircraft,
         ExpertPilot(ctl, SplitS()),
@@ -255,16 +283,18 @@ def evaluate_pilot(
     expert: Trajectory | None = None,
     skipped: list[dict[str, Any]] | None = None,
     disturbance: Disturbances | None = None,
+    reference: str | None = None,
 ) -> tuple[Evaluation, Trajectory, Trajectory]:
     """Fly any ``pilot`` (the expert, a learned pilot, a gated pilot, ...) from ``trims`` on
     ``aircraft``; judge each run by the Split-S verdict (the tracker decides "finished" from
     the flown states, for every pilot alike) and compare it with the guided expert's flight
-    from the same point (``expert``, flown here when not given). Returns the evaluation and
+    from the same point (``expert``, flown here when not given: the expert ``reference``
+    names, default the aircraft's own, :func:`expert_reference`). Returns the evaluation and
     both trajectories. With ``disturbance`` both fly in it (the same seed: the same
     turbulence, offsets and sensor errors); ``aircraft`` is then ``disturbance.plant(...)``, the
     pilot built for it and ``trims`` made on it."""
     if expert is None:
-        expert = expert_reference(aircraft, trims, disturbance=disturbance)
+        expert = expert_reference(aircraft, trims, disturbance=disturbance, expert=reference)
     elif expert.batch_size != len(trims):
         raise ValueError(
             f"the expert reference has {expert.batch_size} runs, the trim points {len(trims)}"
@@ -302,15 +332,21 @@ def evaluate_policy(
     disturbance: Disturbances | None = None,
 ) -> tuple[dict[str, Any], Trajectory, Trajectory]:
     """Fly a policy (a checkpoint on torch, an exported ONNX policy on onnxruntime: see
-    :func:`~pilotclone.policy.runtime.learned_pilot`) and the guided expert from the same trim
-    points: the report (JSON-ready dict) and both trajectories. A thin wrapper of
+    :func:`~pilotclone.policy.runtime.learned_pilot`) and the guided expert whose labels it
+    learned (:func:`reference_expert`) from the same trim points: the report (JSON-ready dict)
+    and both trajectories. A thin wrapper of
     :func:`evaluate_pilot`; with ``disturbance`` both fly in it, on its plant."""
     ac = get_aircraft(aircraft, xcg=xcg)
     if disturbance is not None:
         ac = disturbance.plant(ac)
     trims, skipped = trim_points(ac, speeds_fps, altitudes_ft)
     ev, flown, expert = evaluate_pilot(
-        learned_pilot(ckpt, ac), ac, trims, skipped=skipped, disturbance=disturbance
+        learned_pilot(ckpt, ac),
+        ac,
+        trims,
+        skipped=skipped,
+        disturbance=disturbance,
+        reference=reference_expert(ckpt, ac),
     )
     report = ev.to_dict()
     if disturbance is not None:

@@ -98,7 +98,7 @@ def _evaluate_chunk(
     """Trim, fly and judge the trim points ``points`` (an executor's chunk): the evaluation
     and both trajectories (None when none of them trims) and the skipped points."""
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.evaluate.closed_loop import evaluate_pilot, trim_points
+    from pilotclone.evaluate.closed_loop import evaluate_pilot, reference_expert, trim_points
     from pilotclone.policy.runtime import learned_pilot
 
     ac = get_aircraft(aircraft, xcg=xcg)
@@ -107,7 +107,13 @@ def _evaluate_chunk(
     )
     if not trims:
         return None, None, None, skipped
-    ev, flown, expert = evaluate_pilot(learned_pilot(policy, ac), ac, trims, skipped=skipped)
+    ev, flown, expert = evaluate_pilot(
+        learned_pilot(policy, ac),
+        ac,
+        trims,
+        skipped=skipped,
+        reference=reference_expert(policy, ac),
+    )
     return ev, flown, expert, skipped
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.atomic import write_text_atomic
-from pilotclone.control import NDIRateController
+from pilotclone.data.expert_demos import check_expert, expert_controller
 from pilotclone.errors import PilotcloneError
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.maneuvers.split_s import TRACK_PHASES, track_split_s
@@ -70,11 +70,14 @@ class CriticalError:
     per_phase: dict[str, dict[str, float]]
     cases: list[dict[str, Any]]
     grid: dict[str, Any]
+    #: the expert that recovers (its canonical name, pilotclone.data.expert_demos.parse_expert)
+    expert: str = "ndi"
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "aircraft": self.aircraft,
             "maneuver": self.maneuver,
+            "expert": self.expert,
             "limit_dps": self.limit_dps,
             "per_phase": self.per_phase,
             "grid": self.grid,
@@ -85,9 +88,12 @@ class CriticalError:
         return write_text_atomic(Path(out) / FILE_NAME, json.dumps(self.to_dict(), indent=1))
 
 
-def read_critical_error(path: str | Path, *, aircraft: str, maneuver: str) -> CriticalError:
+def read_critical_error(
+    path: str | Path, *, aircraft: str, maneuver: str, expert: str | None = None
+) -> CriticalError:
     """Read a critical-error file (or the folder holding one) and check it was found for
-    ``aircraft`` and ``maneuver``."""
+    ``aircraft`` and ``maneuver`` (and, if given, by ``expert``; a file written before the
+    expert was recorded was found by the default NDI expert)."""
     p = Path(path)
     if p.is_dir():
         p = p / FILE_NAME
@@ -95,7 +101,7 @@ def read_critical_error(path: str | Path, *, aircraft: str, maneuver: str) -> Cr
         d = json.loads(p.read_text())
         ce = CriticalError(
             d["aircraft"], d["maneuver"], float(d["limit_dps"]), d["per_phase"], d["cases"],
-            d["grid"],
+            d["grid"], str(d.get("expert", "ndi")),
         )  # fmt: skip
     except FileNotFoundError:
         raise CriticalErrorFileError(
@@ -107,6 +113,11 @@ def read_critical_error(path: str | Path, *, aircraft: str, maneuver: str) -> Cr
         raise CriticalErrorFileError(
             f"{p}: found for aircraft {ce.aircraft!r} / maneuver {ce.maneuver!r}, "
             f"this run flies {aircraft!r} / {maneuver!r}"
+        )
+    if expert is not None and check_expert(expert) != ce.expert:
+        raise CriticalErrorFileError(
+            f"{p}: found with the expert {ce.expert!r}, this run's expert is "
+            f"{check_expert(expert)!r}: search it again with --expert {check_expert(expert)}"
         )
     if not (math.isfinite(ce.limit_dps) and ce.limit_dps > 0):
         raise CriticalErrorFileError(f"{p}: limit_dps must be positive, got {ce.limit_dps}")
@@ -123,12 +134,15 @@ def search_critical_error(
     iterations: int = 6,
     grid_name: str = "custom",
     executor: Executor | None = None,
+    expert: str = "ndi",
 ) -> CriticalError:
     """Bisect the largest recoverable body-rate error per (trim point, phase, direction).
 
     With ``executor`` (:mod:`pilotclone.executors`) the trim points are cut into one chunk
     per worker, each bisected on its own, and the cases merged in the order of the points:
-    every case's bisection depends only on its own flights, so the result is the same."""
+    every case's bisection depends only on its own flights, so the result is the same.
+    ``expert`` is the expert that flies and recovers (a name
+    :func:`~pilotclone.data.expert_demos.parse_expert` reads, e.g. ``ndi:max-g=8``)."""
     from pilotclone.executors import LocalExecutor, split_chunks
 
     for ph in phases:
@@ -137,8 +151,9 @@ def search_critical_error(
     for d in directions:
         if d not in DIRECTIONS:
             raise ValueError(f"unknown direction {d!r}; valid: {', '.join(DIRECTIONS)}")
+    expert = check_expert(expert)
     ex = executor if executor is not None else LocalExecutor(1)
-    shared = (aircraft, trims, phases, directions, max_error_dps, iterations)
+    shared = (aircraft, trims, phases, directions, max_error_dps, iterations, expert)
     parts = ex.map_chunks(_bisect_chunk, split_chunks(len(trims), ex.parallelism), shared=shared)
     cases = [c for p in parts for c in p[0]]
     if not cases:
@@ -182,6 +197,7 @@ def search_critical_error(
             "max_error_dps": max_error_dps,
             "iterations": iterations,
         },
+        expert,
     )
 
 
@@ -192,13 +208,16 @@ def _bisect_chunk(
     directions: tuple[str, ...],
     max_error_dps: float,
     iterations: int,
+    expert: str,
     points: list[int],
 ) -> tuple[list[tuple[int, str, str, int]], np.ndarray, np.ndarray, float]:
     """The bisection of the trim points ``points`` (indices into ``trims``; an executor's
     chunk): the cases (point index, phase, direction, injection sample), their passing and
     failing ends (deg/s) and the sample period."""
     ref = rollout(
-        aircraft, ExpertPilot(NDIRateController(aircraft), SplitS()), [trims[i] for i in points]
+        aircraft,
+        ExpertPilot(expert_controller(aircraft, expert), SplitS()),
+        [trims[i] for i in points],
     )
     dt = float(ref.time_s[1] - ref.time_s[0])
     # injection sample: the middle of each phase of each run, as the tracker sees it
@@ -231,7 +250,7 @@ def _bisect_chunk(
             x[hit, 6:9] += kick[hit]
             return x
 
-        pilot = ExpertPilot(NDIRateController(aircraft), SplitS())
+        pilot = ExpertPilot(expert_controller(aircraft, expert), SplitS())
         traj = rollout(aircraft, pilot, batch, perturb=perturb)
         return np.array(
             [

@@ -62,6 +62,7 @@ from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.atomic import atomic_path, write_text_atomic
 from pilotclone.control import NDIRateController
 from pilotclone.data.demos import load_manifest
+from pilotclone.data.expert_demos import check_expert, expert_controller
 from pilotclone.data.files import (
     content_hash,
     json_default,
@@ -496,6 +497,8 @@ def run_dagger(
             f"{demos}: demonstrations of aircraft {spec.get('aircraft')!r} at xcg "
             f"{spec.get('xcg')}, the loop flies {aircraft!r} at xcg {xcg}"
         )
+    # the demonstrations' expert labels the rounds and is the reference of every evaluation
+    expert = check_expert(spec.get("expert") or "ndi")
     start = load_checkpoint(policy)
     if start.members != 1 and cfg.warm_start:
         raise DaggerError(
@@ -509,6 +512,7 @@ def run_dagger(
         "demos": str(demos),
         "aircraft": aircraft,
         "xcg": xcg,
+        "expert": expert,
         "features": list(start.features),
     }
     req_path = out / "dagger.json"
@@ -519,7 +523,8 @@ def run_dagger(
                 "another --out"
             )
         old = json.loads(req_path.read_text())
-        keep = {k: v for k, v in old.items() if k != "config"}
+        # a loop started before the expert was recorded was labelled by the default NDI expert
+        keep = {"expert": "ndi", **{k: v for k, v in old.items() if k != "config"}}
         now = {k: v for k, v in request.items() if k != "config"}
         # a key the loop's dagger.json lacks was written before it existed: its default
         oc, nc = {**DaggerConfig().to_dict(), **old["config"]}, cfg.to_dict()
@@ -534,11 +539,12 @@ def run_dagger(
     ac = get_aircraft(aircraft, xcg=xcg)
     limits = ac.control_limits
     trims, _ = _grid_trims(ac, cfg.train_grid)
-    expert_flight = expert_reference(ac, trims)
+    controller = expert_controller(ac, expert)
+    expert_flight = expert_reference(ac, trims, expert=expert)
     eval_sets = {}
     for g in cfg.eval_grids:
         tg, sk = _grid_trims(ac, g)
-        eval_sets[g] = (tg, sk, expert_reference(ac, tg))
+        eval_sets[g] = (tg, sk, expert_reference(ac, tg, expert=expert))
     rounds_dir = out / "rounds"
     result = DaggerResult(out)
     result.rows.append(_evaluate_row(0, start, ac, eval_sets, out / "iter-0", None))
@@ -557,7 +563,9 @@ def run_dagger(
             say(f"iteration {it}: round {k} complete, not flown again")
         else:
             say(f"iteration {it}: flying round {k} ({cfg.method})")
-            traj, mask, info = fly_round(cfg.method, cfg, current, ac, trims, it, expert_flight)
+            traj, mask, info = fly_round(
+                cfg.method, cfg, current, ac, trims, it, expert_flight, controller
+            )
             t_sim = time.perf_counter() - t0
             man = write_round(rounds_dir, k, traj, mask, {**info, "seconds": t_sim})
         train_dir = out / f"iter-{it}" / "train"

@@ -383,6 +383,7 @@ def run_transfer(
     from pilotclone.aircraft import get_aircraft
     from pilotclone.control.identify import load_or_identify
     from pilotclone.data.demos import DemoSpec, generate_demos, write_demos
+    from pilotclone.data.expert_demos import expert_kind
     from pilotclone.evaluate.closed_loop import evaluate_pilot, trim_points
     from pilotclone.policy.runtime import PolicyPilot
 
@@ -408,7 +409,7 @@ def run_transfer(
          "target_context": ctx, "context_changes": diff},
     )  # fmt: skip
     pts = list(cfg.points) if cfg.points is not None else spread_points(cfg.n_demos)
-    schedule = load_or_identify(ac) if expert == "indi" else None
+    schedule = load_or_identify(ac) if expert_kind(expert) == "indi" else None
     say(f"{expert.upper()} expert flies {len(pts)} demonstration(s) on {ac.name}")
     spec = DemoSpec(
         tuple(p[0] for p in pts),

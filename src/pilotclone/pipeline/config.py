@@ -90,8 +90,19 @@ class DemosSection:
 
     grid: str = option("thesis56", "trim points: a grid name or SPEEDS@ALTITUDES")
     mode: str = option("guided", "expert mode", choices=("guided", "replay"))
-    expert: str = option("ndi", "the expert's rate controller", choices=("ndi", "indi"))
+    expert: str = option(
+        "ndi", "the expert: ndi or indi, or NAME:max-g=G (its load-factor limit, g)"
+    )
     workers: int = option(1, "worker processes", low=1, high=256)
+
+    def __post_init__(self) -> None:
+        from pilotclone.data.expert_demos import EXPERT_FORM, check_expert
+        from pilotclone.errors import UnknownNameError
+
+        try:
+            check_expert(self.expert)
+        except (UnknownNameError, ValueError) as e:
+            raise ConfigError(f"demos.expert: {e} (written {EXPERT_FORM})") from None
 
 
 @dataclass(frozen=True)

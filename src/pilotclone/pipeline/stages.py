@@ -179,7 +179,7 @@ def run_critical(ctx: StageContext) -> None:
     trims, _ = trim_points(ac, pts.speeds_fps, pts.altitudes_ft)
     ctx.progress.update(0, None, f"bisecting over {len(trims)} trim points")
     kw = dict(iterations=c.critical.iterations, max_error_dps=c.critical.max_error_dps,
-              grid_name=pts.name)  # fmt: skip
+              grid_name=pts.name, expert=c.demos.expert)  # fmt: skip
     if c.critical.workers > 1:
         with get_executor("local", workers=c.critical.workers) as ex:
             ce = search_critical_error(ac, trims, executor=ex, **kw)  # type: ignore[arg-type]
@@ -201,7 +201,10 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
     limit = (
         d.limit_dps
         or read_critical_error(
-            ctx.path("critical"), aircraft=c.aircraft.name, maneuver="split-s"
+            ctx.path("critical"),
+            aircraft=c.aircraft.name,
+            maneuver="split-s",
+            expert=c.demos.expert,
         ).limit_dps
     )
     return DaggerConfig(

@@ -1,0 +1,114 @@
+"""An expert's load-factor limit (``ndi:max-g=G``): its name, its flights, and that every
+stage that flies or labels with the expert uses the same one."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from types import SimpleNamespace
+
+import pyarrow.parquet as pq
+import pytest
+
+from pilotclone.aircraft import F16
+from pilotclone.data.demos import DemoSpec, generate_demos
+from pilotclone.data.expert_demos import (
+    ExpertDemosError,
+    check_expert,
+    expert_controller,
+    expert_kind,
+    parse_expert,
+)
+from pilotclone.errors import UnknownNameError
+from pilotclone.evaluate.closed_loop import expert_reference, reference_expert
+from pilotclone.learn.critical import CriticalErrorFileError, read_critical_error
+from pilotclone.pipeline.config import ConfigError, DemosSection
+
+
+def test_names_are_canonical_and_the_default_limit_is_dropped() -> None:
+    assert check_expert("ndi") == "ndi"
+    assert check_expert(" NDI:max-g=8.0 ") == "ndi:max-g=8"
+    assert check_expert("indi:max-g=8.25") == "indi:max-g=8.25"
+    assert check_expert("ndi:max-g=8.5") == "ndi"  # the controller's default
+    assert parse_expert("indi:max-g=7").max_g == 7.0 and expert_kind("indi:max-g=7") == "indi"
+    assert expert_controller(F16(), "ndi:max-g=7.5").config.n_max_g == 7.5
+    assert expert_controller(F16(), "ndi").config.n_max_g == 8.5
+
+
+@pytest.mark.parametrize(
+    ("name", "error", "says"),
+    [
+        ("pid", UnknownNameError, "unknown expert 'pid'; valid: ndi, indi"),
+        ("ndi:maxg=8", ExpertDemosError, "unknown option 'maxg=8'; an expert is written NAME"),
+        ("ndi:max-g=", ExpertDemosError, "max-g must be a number of g, got ''"),
+        ("ndi:max-g=lots", ExpertDemosError, "max-g must be a number of g, got 'lots'"),
+        ("ndi:max-g=9.5", ExpertDemosError, "max-g 9.5 is outside 2..9 g"),
+        ("ndi:max-g=1", ExpertDemosError, "max-g 1 is outside 2..9 g"),
+        ("ndi:max-g=nan", ExpertDemosError, "outside 2..9 g"),
+    ],
+)
+def test_a_bad_expert_name_is_refused_with_what_is_valid(name, error, says) -> None:
+    with pytest.raises(error, match=re.escape(says)):
+        check_expert(name)
+
+
+def test_the_limit_holds_in_the_pull_through() -> None:
+    """At 850 ft/s / 12,000 ft the default expert pulls against its 8.5-g protection; with
+    ``max-g=8`` it holds 8 g (within 0.06 g) and still flies the Split-S."""
+    ac = F16()
+    trims = [ac.trim(850.0, 12000.0)]
+    n = {}
+    for name in ("ndi", "ndi:max-g=8"):
+        flown = expert_reference(ac, trims, expert=name)
+        n[name] = float(flown.load_factor.max())
+    assert 8.4 < n["ndi"] <= 8.56
+    assert 7.9 < n["ndi:max-g=8"] <= 8.06
+
+
+def test_demonstrations_record_the_expert_and_fly_it() -> None:
+    res = generate_demos(DemoSpec((850.0,), (12000.0,), expert="ndi:max-g=8.0"))
+    assert res.spec.expert == "ndi:max-g=8"
+    assert res.success_rate == 1.0 and res.runs[0]["expert"] == "ndi:max-g=8"
+    assert 7.9 < max(res.table.column("an_g").to_pylist()) <= 8.06
+
+
+def test_a_policy_is_compared_with_the_expert_it_learned() -> None:
+    f16, jsb = F16(), SimpleNamespace(name="jsbsim:f16")  # no equations of motion
+    ck = SimpleNamespace(context={"expert": "ndi:max-g=8"}, aircraft="f16")
+    assert reference_expert(ck, f16) == "ndi:max-g=8"
+    assert reference_expert(ck, jsb) == "indi"  # NDI cannot fly it: the aircraft's own
+    assert reference_expert(SimpleNamespace(context={}, aircraft="f16"), f16) == "ndi"
+    odd = SimpleNamespace(context={"expert": "pid"}, aircraft="f16")
+    assert reference_expert(odd, f16) == "ndi"
+
+
+def test_a_critical_error_file_of_another_expert_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "critical_error.json"
+    base = {"aircraft": "f16", "maneuver": "split-s", "limit_dps": 20.0, "per_phase": {},
+            "cases": [], "grid": {}}  # fmt: skip
+    f.write_text(json.dumps(base))  # written before the expert was recorded: NDI's
+    assert read_critical_error(f, aircraft="f16", maneuver="split-s", expert="ndi").expert == "ndi"
+    said = re.escape("expert 'ndi', this run's expert is 'ndi:max-g=8'")
+    with pytest.raises(CriticalErrorFileError, match=said):
+        read_critical_error(f, aircraft="f16", maneuver="split-s", expert="ndi:max-g=8.0")
+    f.write_text(json.dumps({**base, "expert": "ndi:max-g=8"}))
+    ce = read_critical_error(f, aircraft="f16", maneuver="split-s", expert="NDI:max-g=8")
+    assert ce.to_dict()["expert"] == "ndi:max-g=8"
+
+
+def test_the_pipeline_checks_the_expert_it_is_given() -> None:
+    assert DemosSection(expert="ndi:max-g=8").expert == "ndi:max-g=8"
+    with pytest.raises(ConfigError, match=re.escape("demos.expert: expert 'ndi:max-g=12'")):
+        DemosSection(expert="ndi:max-g=12")
+    with pytest.raises(ConfigError, match=re.escape("demos.expert: unknown expert 'pid'")):
+        DemosSection(expert="pid")
+
+
+def test_demo_files_name_the_expert(tmp_path: Path) -> None:
+    from pilotclone.data.demos import write_demos
+
+    write_demos(generate_demos(DemoSpec((700.0,), (15000.0,), expert="ndi:max-g=8")), tmp_path)
+    man = json.loads((tmp_path / "demos" / "manifest.json").read_text())
+    assert man["spec"]["expert"] == "ndi:max-g=8"
+    assert pq.read_metadata(tmp_path / "demos" / "demos.parquet").num_rows > 0
