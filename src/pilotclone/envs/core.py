@@ -139,7 +139,7 @@ class _PerAircraftTimes(np.ndarray):
 
 
 def _new_expert(aircraft: Any) -> ExpertPilot:
-    """The guided expert every pilot is compared with (as ``expert_reference`` builds it)."""
+    """The default guided expert (NDI, 8.5 g: what ``expert_reference`` builds by default)."""
     return ExpertPilot(NDIRateController(aircraft), SplitS())
 
 
