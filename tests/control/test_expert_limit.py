@@ -112,3 +112,64 @@ def test_demo_files_name_the_expert(tmp_path: Path) -> None:
     man = json.loads((tmp_path / "demos" / "manifest.json").read_text())
     assert man["spec"]["expert"] == "ndi:max-g=8"
     assert pq.read_metadata(tmp_path / "demos" / "demos.parquet").num_rows > 0
+
+
+# --- the expert that fly, the pilot server and the environments fly ---------------------------
+
+
+def test_fly_flies_the_expert_it_is_named() -> None:
+    from pilotclone.interop.realtime import FlightRequestError, fly_split_s
+
+    rep = fly_split_s(speed_fps=850.0, altitude_ft=12000.0, expert="NDI:max-g=8.0")
+    assert rep.success and rep.pilot == "expert (ndi:max-g=8)"
+    assert 7.9 < float(rep.trajectory.load_factor.max()) <= 8.06
+    with pytest.raises(FlightRequestError, match="leave --expert out with --policy"):
+        fly_split_s(policy="any.pt", expert="ndi:max-g=8")
+    with pytest.raises(ExpertDemosError, match=re.escape("max-g 12 is outside 2..9 g")):
+        fly_split_s(expert="ndi:max-g=12")
+
+
+def test_the_pilot_server_serves_the_expert_it_is_named() -> None:
+    from pilotclone.serve.server import expert_spec
+
+    spec = expert_spec(F16(), "ndi:max-g=8")
+    assert spec.description.startswith("NDI expert (max-g=8), guided Split-S")
+    assert spec.make(lambda: None).controller.config.n_max_g == 8.0
+    assert expert_spec(F16()).description.startswith("NDI expert, guided Split-S")
+
+
+def test_the_environment_flies_the_expert_it_is_named(tmp_path: Path) -> None:
+    import numpy as np
+
+    from pilotclone.data.features import feature_names, scaler_ranges
+    from pilotclone.data.windows import MinMaxScaler
+    from pilotclone.envs import EnvError, SplitSEnv, SplitSVectorEnv
+    from pilotclone.policy import CompositeLSTMAutoencoder, PolicyCheckpoint, PolicyConfig
+    from pilotclone.policy.checkpoint import save_checkpoint
+
+    env = SplitSEnv(expert="ndi:max-g=8.0")
+    env.reset(seed=0, options={"speed_fps": 800.0, "altitude_ft": 15000.0})
+    assert env.core.expert_name == "ndi:max-g=8"
+    assert env.core.expert.controller.config.n_max_g == 8.0
+    assert SplitSVectorEnv(2).core.expert_name == "ndi"
+    with pytest.raises(EnvError, match=re.escape("expert 'indi': the environment's reward")):
+        SplitSEnv(expert="indi")
+    with pytest.raises(EnvError, match=re.escape("max-g 12 is outside 2..9 g")):
+        SplitSEnv(expert="ndi:max-g=12")
+    # a policy's environment scores it against the expert it learned from
+    cfg = PolicyConfig(feature_set="dcm24", window=4, hidden=8, pred_hidden=8)
+    rng = np.random.default_rng(0)
+    scaler = MinMaxScaler.fit(rng.normal(size=(50, 24)), fixed=scaler_ranges("dcm24"))
+    state = CompositeLSTMAutoencoder(24, cfg).state_dict()
+    for expert, seen in (("ndi:max-g=8", "ndi:max-g=8"), ("indi", None)):
+        ck = PolicyCheckpoint(
+            cfg, feature_names("dcm24"), scaler, state, context={"expert": expert}
+        )
+        path = save_checkpoint(ck, tmp_path / f"{expert.replace(':', '_')}.safetensors")
+        if seen is not None:
+            assert SplitSEnv(checkpoint=path).core.expert_name == seen
+            assert SplitSEnv(checkpoint=path, expert="ndi").core.expert_name == "ndi"
+        else:
+            with pytest.raises(EnvError, match="give expert='ndi' to score this policy"):
+                SplitSEnv(checkpoint=path)
+            assert SplitSEnv(checkpoint=path, expert="ndi").core.expert_name == "ndi"

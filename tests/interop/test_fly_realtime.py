@@ -166,6 +166,9 @@ def test_cli_fly_a_policy_to_tacview(tiny_policy: Path, tmp_path: Path) -> None:
         (["--aircraft", "f99"], "unknown aircraft 'f99'; valid: f16"),
         (["--origin", "91,0"], "must be within -89..89 deg"),
         (["--policy", "missing.pt"], "no such checkpoint"),
+        (["--expert", "pid"], "unknown expert 'pid'; valid: ndi, indi"),
+        (["--expert", "ndi:max-g=10"], "max-g 10 is outside 2..9 g"),
+        (["--policy", "p.pt", "--expert", "ndi:max-g=8"], "--expert chooses the expert flown"),
     ],
 )
 def test_cli_fly_bad_input(args: list[str], msg: str) -> None:

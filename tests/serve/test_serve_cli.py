@@ -35,6 +35,8 @@ runner = CliRunner()
         (["--policy", "{policy}", "--backend", "tf"], "unknown backend 'tf'; valid: auto, torch"),
         (["--pilot", "expert", "--backend", "torch"], "--backend is for --pilot policy"),
         (["--policy", "{onnx}", "--backend", "torch"], "runs on onnxruntime, not torch"),
+        (["--pilot", "expert", "--expert", "ndi:max-g=10"], "max-g 10 is outside 2..9 g"),
+        (["--policy", "{policy}", "--expert", "ndi:max-g=8"], "--expert is for --pilot expert"),
     ],
 )
 def test_serve_bad_input(args: list[str], msg: str, policy_file: Path, tmp_path: Path) -> None:

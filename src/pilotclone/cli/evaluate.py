@@ -189,9 +189,9 @@ def evaluate_policy(
 
 def _expert_label(pilot: str, who: str) -> str:
     """``expert`` for the default NDI expert, else ``expert (INDI)``, ``expert (ndi:max-g=8)``."""
-    if who == "ndi":
-        return pilot
-    return f"{pilot} ({who.upper() if who == 'indi' else who})"
+    from pilotclone.data.expert_demos import expert_label
+
+    return expert_label(who).replace("expert", pilot, 1)
 
 
 def _disturbance_line(dist: Disturbances) -> str:

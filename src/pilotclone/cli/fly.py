@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pilotclone import strictjson
+from pilotclone.cli.demos import Expert
 from pilotclone.cli.errors import user_errors
 from pilotclone.cli.options import Aircraft, AllowContextMismatch, AsJson, Xcg
 
@@ -45,15 +46,19 @@ def fly(
     origin: Origin = DEFAULT_ORIGIN,
     as_json: AsJson = False,
     allow_context_mismatch: AllowContextMismatch = False,
+    expert: Expert = "ndi",
 ) -> None:
     """Fly one Split-S from a trim point, optionally in real time, to FlightGear and Tacview.
     A policy is refused on another aircraft, xcg, sample period or control mode than it was
     trained in, unless --allow-context-mismatch."""
+    from pilotclone.data.expert_demos import check_expert
     from pilotclone.interop.geodetic import GeoOrigin
     from pilotclone.interop.realtime import fly_split_s
 
     if policy is None and pilot != "expert":
         raise ValueError(f"unknown pilot {pilot!r}; valid: expert, or --policy CKPT")
+    if policy is not None and check_expert(expert) != "ndi":
+        raise ValueError("--expert chooses the expert flown without --policy; a policy flies alone")
     if policy is not None:  # checked before anything starts (fly_split_s loads it again)
         from pilotclone.aircraft import get_aircraft
         from pilotclone.policy.context import check_policy_context
@@ -78,6 +83,7 @@ def fly(
         flightgear=flightgear,
         tacview=tacview,
         origin=GeoOrigin.parse(origin),
+        expert=expert,
     )
     d = rep.to_dict()
     if as_json:

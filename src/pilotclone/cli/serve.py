@@ -16,6 +16,7 @@ from typing import Annotated
 
 import typer
 
+from pilotclone.cli.demos import Expert
 from pilotclone.cli.errors import user_errors
 from pilotclone.cli.options import AllowContextMismatch, Policy, Xcg
 from pilotclone.errors import UnknownNameError
@@ -65,12 +66,14 @@ def serve(
     threads: Annotated[int, typer.Option(help="Threads of the learned pilot's network.")] = 1,
     verbose: Annotated[bool, typer.Option(help="Log every error reply.")] = False,
     allow_context_mismatch: AllowContextMismatch = False,
+    expert: Expert = "ndi",
 ) -> None:
     """Serve the learned pilot (or the expert) to an external simulator over UDP: one frame
     (time, states, applied controls) in, the pilot's commands out. Ctrl-C stops. A policy is
     refused on another aircraft, xcg, sample period or control mode than it was trained in,
     unless --allow-context-mismatch."""
     from pilotclone.aircraft.registry import get_aircraft
+    from pilotclone.data.expert_demos import check_expert
     from pilotclone.policy.context import FlightContextWarning
     from pilotclone.serve.server import (
         BACKENDS,
@@ -88,6 +91,8 @@ def serve(
     if backend not in BACKENDS:
         raise UnknownNameError("backend", backend, BACKENDS)
     if pilot == "policy":
+        if check_expert(expert) != "ndi":
+            raise ServerError("--expert is for --pilot expert; a policy flies alone")
         if policy is None:
             raise ServerError(
                 "--pilot policy needs --policy CKPT (a checkpoint, a training run folder or an "
@@ -114,7 +119,7 @@ def serve(
             raise ServerError("--allow-context-mismatch is for --pilot policy")
         if backend != "auto":
             raise ServerError("--backend is for --pilot policy; the expert runs no network")
-        spec = expert_spec(get_aircraft(aircraft or "f16", xcg=xcg))
+        spec = expert_spec(get_aircraft(aircraft or "f16", xcg=xcg), expert)
     logging.basicConfig(
         level=logging.DEBUG if verbose else logging.WARNING,
         format="%(asctime)s %(levelname)s %(message)s",

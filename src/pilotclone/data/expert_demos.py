@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from pilotclone.aircraft.base import Aircraft
     from pilotclone.control import NDIConfig
     from pilotclone.control.identify import EffectivenessSchedule
-    from pilotclone.sim.expert import RateController
+    from pilotclone.sim.expert import ExpertPilot, RateController
 
 #: The experts' rate controllers, by name: ``ndi`` (model-based, the default) and ``indi``.
 EXPERTS: tuple[str, ...] = ("ndi", "indi")
@@ -143,6 +143,35 @@ def expert_controller(
         return NDIRateController(aircraft, rates)
     table = schedule if schedule is not None else load_or_identify(aircraft, cache_dir=cache_dir)
     return INDIRateController(aircraft, table, INDIConfig(rates=rates))
+
+
+def expert_label(expert: str) -> str:
+    """How a report names the pilot that is the expert ``expert``: ``expert`` for the default
+    NDI expert, else ``expert (INDI)``, ``expert (ndi:max-g=8)``."""
+    who = check_expert(expert)
+    if who == "ndi":
+        return "expert"
+    return f"expert ({who.upper() if who == 'indi' else who})"
+
+
+def guided_expert(
+    aircraft: Aircraft,
+    expert: str = "ndi",
+    *,
+    sample_dt_s: float = SAMPLE_DT_S,
+    schedule: EffectivenessSchedule | None = None,
+    cache_dir: str | Path | None = None,
+) -> ExpertPilot:
+    """The guided expert ``expert`` flying the Split-S on ``aircraft``: its rate controller
+    (:func:`expert_controller`, load-factor limit included) under the Split-S guidance. What
+    ``fly``, the pilot server and the environments fly as "the expert"."""
+    from pilotclone.maneuvers import SplitS
+    from pilotclone.sim.expert import ExpertPilot
+
+    ctl = expert_controller(
+        aircraft, expert, sample_dt_s=sample_dt_s, schedule=schedule, cache_dir=cache_dir
+    )
+    return ExpertPilot(ctl, SplitS())
 
 
 @dataclass(frozen=True)

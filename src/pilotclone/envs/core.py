@@ -25,14 +25,13 @@ import numpy as np
 
 from pilotclone.aircraft import get_aircraft
 from pilotclone.aircraft.base import Array
-from pilotclone.control.ndi import NDIConfig, NDIRateController
+from pilotclone.control.ndi import NDIConfig
 from pilotclone.data.features import compute_features, continuous_angle, feature_names
 from pilotclone.data.windows import PHYSICAL_ALPHA_RAD, PHYSICAL_SPEED_FPS
 from pilotclone.envs.tracker import OnlineSplitSTracker
 from pilotclone.errors import PilotcloneError
 from pilotclone.maneuvers.split_s import (
     ManeuverVerdict,
-    SplitS,
     SplitSCriteria,
     assess_split_s,
     flight_path_angle,
@@ -138,9 +137,42 @@ class _PerAircraftTimes(np.ndarray):
         super().__setitem__(key, value)
 
 
-def _new_expert(aircraft: Any) -> ExpertPilot:
-    """The default guided expert (NDI, 8.5 g: what ``expert_reference`` builds by default)."""
-    return ExpertPilot(NDIRateController(aircraft), SplitS())
+def _new_expert(aircraft: Any, expert: str = "ndi") -> ExpertPilot:
+    """The guided NDI expert ``expert`` (``ndi`` or ``ndi:max-g=G``: what
+    ``expert_reference`` flies for that name)."""
+    from pilotclone.data.expert_demos import guided_expert
+
+    return guided_expert(aircraft, expert)
+
+
+def env_expert(expert: str | None = None, checkpoint: Any = None) -> str:
+    """The canonical name of the environment's expert: ``expert`` as given, or the one a
+    policy ``checkpoint`` (path or loaded) was trained on (its flight context's), or the
+    default ``ndi``. Only NDI experts (any load-factor limit) define the reward: the INDI
+    expert is refused here, as is a checkpoint of an INDI expert without an explicit
+    ``expert``."""
+    from pilotclone.data.expert_demos import parse_expert
+
+    from_checkpoint = expert is None and checkpoint is not None
+    if from_checkpoint:
+        from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
+        from pilotclone.policy.context import context_of
+
+        ck = checkpoint if isinstance(checkpoint, PolicyCheckpoint) else load_checkpoint(checkpoint)
+        recorded = context_of(ck).get("expert")
+        expert = str(recorded) if recorded else None
+    where = f"the checkpoint's expert {expert!r}" if from_checkpoint else f"expert {expert!r}"
+    try:
+        who = parse_expert("ndi" if expert is None else expert)
+    except ValueError as e:
+        raise EnvError(f"{where}: {e}") from None
+    if who.kind != "ndi":
+        hint = "; give expert='ndi' to score this policy against it" if from_checkpoint else ""
+        raise EnvError(
+            f"{where}: the environment's reward and verdict reference is the guided NDI expert "
+            f"(it needs the model's equations); valid: ndi or ndi:max-g=G{hint}"
+        )
+    return who.name
 
 
 def _per_aircraft_clock(expert: ExpertPilot) -> None:
@@ -222,6 +254,9 @@ class SplitSBatch:
         ``MinMaxScaler``, e.g. a policy checkpoint's) or in physical units without one.
     reward, criteria:
         :class:`RewardConfig` and the verdict's :class:`SplitSCriteria`.
+    expert:
+        The guided expert that labels the states and defines the reward: ``ndi`` (8.5 g) or
+        ``ndi:max-g=G`` (:func:`env_expert`).
     n_samples:
         Samples of an episode, the reset's included (the time limit is ``n_samples - 1``
         steps of 0.04 s; default the demonstrations' 705 samples, 28.2 s).
@@ -239,7 +274,9 @@ class SplitSBatch:
         reward: RewardConfig | None = None,
         criteria: SplitSCriteria | None = None,
         n_samples: int = N_SAMPLES,
+        expert: str = "ndi",
     ) -> None:
+        self.expert_name = env_expert(expert)
         if not (isinstance(n, int | np.integer) and n >= 1):
             raise EnvError(f"the number of aircraft must be an integer >= 1, got {n!r}")
         if not (isinstance(window, int | np.integer) and window >= 1):
@@ -358,7 +395,7 @@ class SplitSBatch:
             self.aircraft.reset(x, u)
         u_applied = np.array(self.aircraft.controls)[rows]
         nz = self.aircraft.load_factor[rows]
-        fresh = _new_expert(self.aircraft)
+        fresh = _new_expert(self.aircraft, self.expert_name)
         fresh.reset(trims)
         _per_aircraft_clock(fresh)
         t0 = np.zeros(rows.size)

@@ -22,6 +22,7 @@ from pilotclone.envs.core import (
     RewardConfig,
     SplitSBatch,
     draw_trim_point,
+    env_expert,
     observation_settings,
 )
 from pilotclone.maneuvers.split_s import SplitSCriteria
@@ -76,6 +77,7 @@ class SplitSEnv(gym.Env[np.ndarray, np.ndarray]):
         reward: RewardConfig | None = None,
         criteria: SplitSCriteria | None = None,
         n_samples: int = N_SAMPLES,
+        expert: str | None = None,
     ) -> None:
         check_render_mode(render_mode)
         self.render_mode = render_mode
@@ -90,6 +92,7 @@ class SplitSEnv(gym.Env[np.ndarray, np.ndarray]):
             reward=reward,
             criteria=criteria,
             n_samples=n_samples,
+            expert=env_expert(expert, checkpoint),
         )
         self.action_space = action_space()
         self.observation_space = observation_space(self.core.observation_shape)

@@ -30,6 +30,7 @@ from pilotclone.envs.core import (
     RewardConfig,
     SplitSBatch,
     draw_trim_point,
+    env_expert,
     observation_settings,
 )
 from pilotclone.envs.env import action_space, check_render_mode, observation_space
@@ -81,6 +82,7 @@ class SplitSVectorEnv(VectorEnv):
         reward: RewardConfig | None = None,
         criteria: SplitSCriteria | None = None,
         n_samples: int = N_SAMPLES,
+        expert: str | None = None,
     ) -> None:
         check_render_mode(render_mode)
         mode = _autoreset_mode(autoreset_mode)
@@ -95,6 +97,7 @@ class SplitSVectorEnv(VectorEnv):
             reward=reward,
             criteria=criteria,
             n_samples=n_samples,
+            expert=env_expert(expert, checkpoint),
         )
         self.num_envs = self.core.n
         self.render_mode = render_mode

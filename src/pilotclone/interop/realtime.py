@@ -156,19 +156,28 @@ def fly_split_s(
     tacview: str | Path | None = None,
     origin: GeoOrigin | None = None,
     pacer: FramePacer | None = None,
+    expert: str = "ndi",
 ) -> FlightReport:
     """Fly one Split-S from the trim point (``speed_fps``, ``altitude_ft``): the guided
-    expert, or the learned pilot of ``policy`` (a checkpoint, a training run folder or an
-    exported ``.onnx`` model). With ``realtime`` paced to the wall clock (deadline misses
-    counted; a given ``pacer`` sets the pacing instead); with ``flightgear`` (``HOST:PORT``)
-    a native-FDM packet per sample; with ``tacview`` the flight written as an ACMI recording.
-    Everything that can be wrong with the request (aircraft, trim point, policy file,
-    address, paths) fails before the flight.
+    expert ``expert`` (a name :func:`~pilotclone.data.expert_demos.parse_expert` reads:
+    ``ndi``, ``indi``, ``ndi:max-g=8``), or the learned pilot of ``policy`` (a checkpoint, a
+    training run folder or an exported ``.onnx`` model). With ``realtime`` paced to the wall
+    clock (deadline misses counted; a given ``pacer`` sets the pacing instead); with
+    ``flightgear`` (``HOST:PORT``) a native-FDM packet per sample; with ``tacview`` the flight
+    written as an ACMI recording. Everything that can be wrong with the request (aircraft,
+    trim point, policy file, address, paths) fails before the flight.
     """
     from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.expert_demos import check_expert, expert_label
     from pilotclone.maneuvers import assess_split_s
     from pilotclone.sim.rollout import rollout
 
+    expert = check_expert(expert)
+    if policy is not None and expert != "ndi":
+        raise FlightRequestError(
+            f"expert {expert!r} is for flying the expert; a policy flies on its own (leave "
+            "--expert out with --policy)"
+        )
     n = samples_for(duration_s)
     tv = None if tacview is None else Path(tacview)
     if tv is not None and tv.is_dir():
@@ -178,7 +187,8 @@ def fly_split_s(
     origin = origin or GeoOrigin()
     ac = get_aircraft(aircraft, xcg=xcg)
     trim = ac.trim(speed_fps, altitude_ft)
-    pilot = _pilot(policy, ac)
+    pilot = _pilot(policy, ac, expert)
+    label = expert_label(expert) if policy is None else pilot.name
     pacer = pacer or FramePacer(SAMPLE_DT_S, realtime=realtime)
     fg = None if flightgear is None else FlightGearOutput(flightgear, aircraft=ac, origin=origin)
     start = datetime.now(UTC)
@@ -195,17 +205,21 @@ def fly_split_s(
             fg.close()
     v = assess_split_s(traj.time_s, traj.states[0], traj.load_factor[0])
     if tv is not None:
-        what = "expert" if policy is None else f"policy {policy}"
+        what = (
+            ("expert" if expert == "ndi" else f"expert {expert}")
+            if policy is None
+            else f"policy {policy}"
+        )
         write_acmi(
             tv,
-            tracks_from_trajectory(traj, pilot=pilot.name),
+            tracks_from_trajectory(traj, pilot=label),
             origin=origin,
             reference_time=start,
             title=f"pilotclone fly: Split-S, {what}, {trim.speed_fps:g} ft/s, "
             f"{trim.altitude_ft:g} ft",
         )
     return FlightReport(
-        pilot=pilot.name,
+        pilot=label,
         aircraft=ac.name,
         speed_fps=trim.speed_fps,
         altitude_ft=trim.altitude_ft,
@@ -224,14 +238,12 @@ def fly_split_s(
     )
 
 
-def _pilot(policy: str | Path | None, aircraft: Any) -> Any:
-    """The guided NDI expert (``policy`` None) or the learned pilot of a policy file."""
+def _pilot(policy: str | Path | None, aircraft: Any, expert: str = "ndi") -> Any:
+    """The guided expert ``expert`` (``policy`` None) or the learned pilot of a policy file."""
     if policy is None:
-        from pilotclone.control import NDIRateController
-        from pilotclone.maneuvers import SplitS
-        from pilotclone.sim.expert import ExpertPilot
+        from pilotclone.data.expert_demos import guided_expert
 
-        return ExpertPilot(NDIRateController(aircraft), SplitS())
+        return guided_expert(aircraft, expert)
     from pilotclone.policy.runtime import learned_pilot, load_policy
 
     return learned_pilot(load_policy(policy), aircraft)

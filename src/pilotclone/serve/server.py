@@ -245,21 +245,31 @@ def load_served_policy(
         return load_onnx_policy(out)  # holds the model's bytes; the file may go
 
 
-def expert_spec(aircraft: Aircraft) -> PilotSpec:
-    """The guided NDI expert flying the Split-S on ``aircraft`` (for testing a client)."""
-    from pilotclone.control.ndi import NDIRateController
-    from pilotclone.maneuvers.split_s import SplitS
-    from pilotclone.sim.expert import ExpertPilot
+def expert_spec(aircraft: Aircraft, expert: str = "ndi") -> PilotSpec:
+    """The guided expert ``expert`` (``ndi``, ``indi``, ``ndi:max-g=8``: a name
+    :func:`~pilotclone.data.expert_demos.parse_expert` reads) flying the Split-S on
+    ``aircraft`` (for testing a client). The INDI expert's effectiveness table is found once,
+    here, and shared by the sessions."""
+    from pilotclone.data.expert_demos import check_expert, expert_kind, guided_expert
+
+    who = check_expert(expert)
+    table = None
+    if expert_kind(who) == "indi":
+        from pilotclone.control.identify import load_or_identify
+
+        table = load_or_identify(aircraft)
 
     def make(load_factor_fn: Callable[[], Array]) -> Pilot:
-        return ExpertPilot(NDIRateController(aircraft), SplitS())
+        return guided_expert(aircraft, who, schedule=table)
 
+    kind = "NDI" if expert_kind(who) == "ndi" else "INDI"
+    limit = "" if ":" not in who else f" ({who.partition(':')[2]})"
     return PilotSpec(
         "expert",
         aircraft,
         make,
         needs_power=True,
-        description=f"NDI expert, guided Split-S, on {aircraft.name}",
+        description=f"{kind} expert{limit}, guided Split-S, on {aircraft.name}",
     )
 
 
