@@ -83,7 +83,17 @@ def test_dart_profile_is_the_measured_dart_loop() -> None:
     assert c.ensemble.members == 1 and c.baselines.methods == ()
 
 
-@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble", "dart"])
+def test_limit_dart_profile_is_the_measured_loop() -> None:
+    # README "Limit-DAgger and DART on an 8-g expert": the thesis' setup on the 8-g expert's
+    # demonstrations, the loop limit+dart with offsets 2 at the 26-deg/s gate
+    c, t = load_config("limit-dart"), load_config("thesis")
+    assert (c.train, c.critical) == (t.train, t.critical)
+    assert c.demos == replace(t.demos, expert="ndi:max-g=8")
+    assert c.dagger == replace(t.dagger, method="limit+dart", offsets=2, limit_dps=26.0)
+    assert c.ensemble.members == 1 and c.baselines.methods == ()
+
+
+@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble", "dart", "limit-dart"])
 def test_toml_round_trip(profile: str, tiny: Path) -> None:
     for cfg in (load_config(profile), load_config(profile, tiny)):
         text = to_toml(cfg, "header\nline two")
@@ -196,7 +206,8 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
         (["--set", "dagger.iterations=0"], "dagger.iterations: 0 is out of range; valid range "
          "[1, 100]"),
         (["--config", "missing.toml"], "--config missing.toml: no such file"),
-        (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble, dart"),
+        (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble, dart, "
+         "limit-dart"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
     ],
 )  # fmt: skip

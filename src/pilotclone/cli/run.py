@@ -52,7 +52,10 @@ def _reporter(progress: Any, console: Any) -> Any:
 def run(
     out: Annotated[Path, typer.Option(help="Run folder (e.g. runs/NAME).")],
     profile: Annotated[
-        str, typer.Option(help="Built-in profile: quick (make run), thesis, ensemble or dart.")
+        str,
+        typer.Option(
+            help="Built-in profile: quick (make run), thesis, ensemble, dart or limit-dart."
+        ),
     ] = "quick",
     config: Annotated[
         Path | None,

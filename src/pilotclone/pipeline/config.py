@@ -40,6 +40,7 @@ PROFILES: dict[str, str] = {
     "thesis": "thesis.toml",
     "ensemble": "ensemble.toml",
     "dart": "dart.toml",
+    "limit-dart": "limit-dart.toml",
 }
 #: Largest seed accepted (numpy and torch seeds are 32-bit here).
 MAX_SEED = 2**31 - 1
