@@ -186,6 +186,12 @@ def parse_points(text: str) -> tuple[tuple[float, float], ...]:
     return tuple(pts)
 
 
+def _expert_words(expert: str) -> str:
+    """``NDI``, ``INDI``, ``INDI (max-g=8)``: the expert ``expert`` named in a message."""
+    kind, _, opts = expert.partition(":")
+    return kind.upper() + (f" ({opts})" if opts else "")
+
+
 def target_expert(aircraft: Aircraft, expert: str | None = None) -> str:
     """The target's expert: ``expert`` if given, else NDI where the aircraft offers its
     equations of motion, INDI where it does not."""
@@ -410,7 +416,7 @@ def run_transfer(
     )  # fmt: skip
     pts = list(cfg.points) if cfg.points is not None else spread_points(cfg.n_demos)
     schedule = load_or_identify(ac) if expert_kind(expert) == "indi" else None
-    say(f"{expert.upper()} expert flies {len(pts)} demonstration(s) on {ac.name}")
+    say(f"{_expert_words(expert)} expert flies {len(pts)} demonstration(s) on {ac.name}")
     spec = DemoSpec(
         tuple(p[0] for p in pts),
         tuple(p[1] for p in pts),
@@ -425,7 +431,7 @@ def run_transfer(
     if len(bad) == len(demos.runs):
         where = ", ".join(f"{r['speed_fps']:g}@{r['altitude_ft']:g}" for r in bad)
         raise TransferError(
-            f"the {expert.upper()} expert failed every target demonstration on {ac.name} "
+            f"the {_expert_words(expert)} expert failed every target demonstration on {ac.name} "
             f"({where}); choose other --points"
         )
     runs = load_runs(out / "target", source.config.feature_set, ac.control_limits)
@@ -441,7 +447,7 @@ def run_transfer(
     for g in cfg.eval_grids:
         s, a = grid_subset(g, cfg.eval_every)
         trims, skipped = trim_points(ac, s, a)
-        say(f"{expert.upper()} expert flies {len(trims)} points of {g} (reference)")
+        say(f"{_expert_words(expert)} expert flies {len(trims)} points of {g} (reference)")
         sets[g] = (trims, skipped, expert_flights(ac, expert, trims, schedule))
 
     rows = []
