@@ -151,14 +151,39 @@ def test_policy_evaluation_on_ray_in_chunks_equals_the_one_batch_report(
         r = runner.invoke(app, ["evaluate", "--policy", str(policy), *axes, *save, *extra])
         assert r.exit_code == 0, r.output
         reports[name] = json.loads((tmp_path / name / "evaluation.json").read_text())
-    assert reports["ray"] == reports["one"]  # every run's verdict and distances, the medians
+    # Every run's verdict (success, failed criteria: exactly) and distances, the medians. The
+    # network is float32 on torch's CPU kernels, which do not promise the same rounding for a
+    # batch of 2 and a batch of 6 on every CPU (on an AMD EPYC the learned pilot's flights
+    # differ by 2e-5 ft at most), so the learned pilot's numbers agree to 1e-6 relative (its
+    # flown samples also to 1e-4 absolute) and the expert's, numpy and numba, bit for bit.
+    _assert_close(reports["ray"], reports["one"])
     assert reports["one"]["grids"]["custom"]["n_runs"] == 6
-    for f in ("custom_policy.parquet", "custom_expert.parquet"):
+    for f, rtol in (("custom_policy.parquet", 1e-6), ("custom_expert.parquet", 0.0)):
         a, b = pq.read_table(tmp_path / "ray" / f), pq.read_table(tmp_path / "one" / f)
         assert a.schema == b.schema and a.num_rows == b.num_rows == 6 * 705
-        for col in a.schema.names:  # bit for bit, NaN (no reference) where the other has NaN
+        for col in a.schema.names:  # NaN (no reference) where the other has NaN
             x, y = a[col].to_numpy(), b[col].to_numpy()
-            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (f, col)
+            if x.dtype.kind == "f" and rtol > 0:
+                assert np.allclose(x, y, rtol=rtol, atol=1e-4, equal_nan=True), (f, col)
+            else:
+                assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (f, col)
+
+
+def _assert_close(a: object, b: object, where: str = "") -> None:
+    """``a == b``, with floats within 1e-6 relative (NaN equal to NaN); the rest exactly."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            _assert_close(a[k], b[k], f"{where}/{k}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_close(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert (np.isnan(a) and np.isnan(b)) or np.isclose(a, b, rtol=1e-6, atol=1e-9), (
+            where, a, b)  # fmt: skip
+    else:
+        assert a == b, (where, a, b)
 
 
 def test_expert_evaluation_on_ray_equals_the_local_one(local_ray: None) -> None:
