@@ -26,6 +26,7 @@ import numpy as np
 from pilotclone.aircraft import get_aircraft
 from pilotclone.aircraft.base import Array
 from pilotclone.control.ndi import NDIConfig
+from pilotclone.data.expert_demos import guided_expert
 from pilotclone.data.features import compute_features, continuous_angle, feature_names
 from pilotclone.data.windows import PHYSICAL_ALPHA_RAD, PHYSICAL_SPEED_FPS
 from pilotclone.envs.tracker import OnlineSplitSTracker
@@ -135,14 +136,6 @@ class _PerAircraftTimes(np.ndarray):
         ):
             value = np.asarray(value)[key]
         super().__setitem__(key, value)
-
-
-def _new_expert(aircraft: Any, expert: str = "ndi") -> ExpertPilot:
-    """The guided NDI expert ``expert`` (``ndi`` or ``ndi:max-g=G``: what
-    ``expert_reference`` flies for that name)."""
-    from pilotclone.data.expert_demos import guided_expert
-
-    return guided_expert(aircraft, expert)
 
 
 def env_expert(expert: str | None = None, checkpoint: Any = None) -> str:
@@ -395,7 +388,7 @@ class SplitSBatch:
             self.aircraft.reset(x, u)
         u_applied = np.array(self.aircraft.controls)[rows]
         nz = self.aircraft.load_factor[rows]
-        fresh = _new_expert(self.aircraft, self.expert_name)
+        fresh = guided_expert(self.aircraft, self.expert_name)
         fresh.reset(trims)
         _per_aircraft_clock(fresh)
         t0 = np.zeros(rows.size)

@@ -205,11 +205,7 @@ def fly_split_s(
             fg.close()
     v = assess_split_s(traj.time_s, traj.states[0], traj.load_factor[0])
     if tv is not None:
-        what = (
-            ("expert" if expert == "ndi" else f"expert {expert}")
-            if policy is None
-            else f"policy {policy}"
-        )
+        what = label if policy is None else f"policy {policy}"
         write_acmi(
             tv,
             tracks_from_trajectory(traj, pilot=label),
