@@ -204,13 +204,12 @@ def evaluate_expert_disturbed(
     """``evaluate --disturbance`` for the expert: the guided expert flown once in ``dist`` on
     its plant, judged by the verdict; ``--save DIR`` writes ``DIR/expert.parquet``."""
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.data.expert_demos import expert_controller, expert_kind, spec_expert
+    from pilotclone.data.expert_demos import expert_kind, guided_expert, spec_expert
     from pilotclone.data.files import write_trajectory
     from pilotclone.evaluate.closed_loop import expert_reference, trim_points
     from pilotclone.evaluate.summary import format_expert_summary
-    from pilotclone.maneuvers import SplitS, assess_split_s
+    from pilotclone.maneuvers import assess_split_s
     from pilotclone.sim.disturbances import DisturbanceError
-    from pilotclone.sim.expert import ExpertPilot
     from pilotclone.sim.rollout import rollout
 
     if spec.mode != "guided":
@@ -221,13 +220,12 @@ def evaluate_expert_disturbed(
     nominal = get_aircraft(spec.aircraft, xcg=spec.xcg)
     who = spec_expert(spec)
     # INDI's table is identified on the nominal aircraft: the expert does not know the plant
-    ctl = None if expert_kind(who) == "ndi" else expert_controller(nominal, who)
+    pilot = None if expert_kind(who) == "ndi" else guided_expert(nominal, who)
     ac = dist.plant(nominal)
     trims, skipped = trim_points(ac, list(spec.speeds_fps), list(spec.altitudes_ft))
-    if ctl is None:
+    if pilot is None:
         flown = expert_reference(ac, trims, disturbance=dist, expert=who)
     else:
-        pilot = ExpertPilot(ctl, SplitS())
         flown = rollout(ac, pilot, trims, maneuver="split-s", disturbance=dist)
     runs = []
     for i, tp in enumerate(trims):

@@ -17,11 +17,10 @@ import numpy as np
 
 from pilotclone.aircraft import get_aircraft
 from pilotclone.aircraft.base import Aircraft, TrimPoint
-from pilotclone.maneuvers import SplitS, assess_split_s
+from pilotclone.maneuvers import assess_split_s
 from pilotclone.maneuvers.split_s import TRACK_PHASES, ManeuverVerdict, track_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint
 from pilotclone.policy.runtime import learned_pilot
-from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.pilot import Pilot
 from pilotclone.sim.rollout import rollout
 from pilotclone.sim.smoothness import split_s_smoothness
@@ -263,12 +262,11 @@ def expert_reference(
     (:func:`~pilotclone.data.expert_demos.parse_expert`, e.g. ``ndi:max-g=8``); by default
     the aircraft's own (:func:`default_expert`: NDI where the aircraft offers its equations of
     motion, else INDI, its identified table from the cache)."""
-    from pilotclone.data.expert_demos import expert_controller
+    from pilotclone.data.expert_demos import guided_expert
 
-    ctl = expert_controller(aircraft, expert or default_expert(aircraft))
     return rollout(
         aircraft,
-        ExpertPilot(ctl, SplitS()),
+        guided_expert(aircraft, expert or default_expert(aircraft)),
         trims,
         maneuver="split-s",
         disturbance=disturbance,

@@ -31,11 +31,10 @@ import numpy as np
 
 from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.atomic import write_text_atomic
-from pilotclone.data.expert_demos import check_expert, expert_controller
+from pilotclone.data.expert_demos import check_expert, guided_expert
 from pilotclone.errors import PilotcloneError
-from pilotclone.maneuvers import SplitS, assess_split_s
+from pilotclone.maneuvers import assess_split_s
 from pilotclone.maneuvers.split_s import TRACK_PHASES, track_split_s
-from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.rollout import rollout
 
 if TYPE_CHECKING:
@@ -216,7 +215,7 @@ def _bisect_chunk(
     failing ends (deg/s) and the sample period."""
     ref = rollout(
         aircraft,
-        ExpertPilot(expert_controller(aircraft, expert), SplitS()),
+        guided_expert(aircraft, expert),
         [trims[i] for i in points],
     )
     dt = float(ref.time_s[1] - ref.time_s[0])
@@ -250,7 +249,7 @@ def _bisect_chunk(
             x[hit, 6:9] += kick[hit]
             return x
 
-        pilot = ExpertPilot(expert_controller(aircraft, expert), SplitS())
+        pilot = guided_expert(aircraft, expert)
         traj = rollout(aircraft, pilot, batch, perturb=perturb)
         return np.array(
             [

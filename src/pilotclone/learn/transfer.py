@@ -341,13 +341,10 @@ def expert_flights(
     ac: Aircraft, expert: str, trims: list[TrimPoint], schedule: Any = None
 ) -> Trajectory:
     """The target expert's guided Split-S from ``trims`` (the reference of the evaluation)."""
-    from pilotclone.data.expert_demos import expert_controller
-    from pilotclone.maneuvers import SplitS
-    from pilotclone.sim.expert import ExpertPilot
+    from pilotclone.data.expert_demos import guided_expert
     from pilotclone.sim.rollout import rollout
 
-    ctl = expert_controller(ac, expert, schedule=schedule)
-    return rollout(ac, ExpertPilot(ctl, SplitS()), trims, maneuver="split-s")
+    return rollout(ac, guided_expert(ac, expert, schedule=schedule), trims, maneuver="split-s")
 
 
 def grid_subset(name: str, every: int) -> tuple[list[float], list[float]]:
