@@ -93,7 +93,22 @@ def test_limit_dart_profile_is_the_measured_loop() -> None:
     assert c.ensemble.members == 1 and c.baselines.methods == ()
 
 
-@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble", "dart", "limit-dart"])
+def test_robust_profile_is_the_measured_loop() -> None:
+    # README "Rounds in turbulence: the robust pilot": the limit-dart loop with its rounds in
+    # moderate turbulence, two iterations, three members flown as one
+    c, ld = load_config("robust"), load_config("limit-dart")
+    assert (c.demos, c.train, c.critical, c.transfer) == (
+        ld.demos,
+        ld.train,
+        ld.critical,
+        ld.transfer,
+    )
+    assert c.dagger == replace(ld.dagger, turbulence="turbulence-moderate", iterations=2)
+    assert c.ensemble.members == 3 and c.robustness.pilots == ("ensemble", "dagger")
+    assert c.robustness.disturbances == ("offsets", "turbulence-moderate")
+
+
+@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble", "dart", "limit-dart", "robust"])
 def test_toml_round_trip(profile: str, tiny: Path) -> None:
     for cfg in (load_config(profile), load_config(profile, tiny)):
         text = to_toml(cfg, "header\nline two")
@@ -207,7 +222,7 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
          "[1, 100]"),
         (["--config", "missing.toml"], "--config missing.toml: no such file"),
         (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble, dart, "
-         "limit-dart"),
+         "limit-dart, robust"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
     ],
 )  # fmt: skip

@@ -54,7 +54,7 @@ def run(
     profile: Annotated[
         str,
         typer.Option(
-            help="Built-in profile: quick (make run), thesis, ensemble, dart or limit-dart."
+            help="Built-in profile: quick (make run), thesis, ensemble, dart, limit-dart or robust."
         ),
     ] = "quick",
     config: Annotated[

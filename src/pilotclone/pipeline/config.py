@@ -41,6 +41,7 @@ PROFILES: dict[str, str] = {
     "ensemble": "ensemble.toml",
     "dart": "dart.toml",
     "limit-dart": "limit-dart.toml",
+    "robust": "robust.toml",
 }
 #: Largest seed accepted (numpy and torch seeds are 32-bit here).
 MAX_SEED = 2**31 - 1
