@@ -117,6 +117,10 @@ def test_points_spread_and_parse() -> None:
         parse_points("700-12000")
     with pytest.raises(Exception, match="unknown variant 'z'"):
         TransferConfig(variants=("a", "z"))
+    # variant e trains on its round's labels: never on a held-out grid's
+    with pytest.raises(TransferError, match="held-out grid 'heldout72' and train on its"):
+        TransferConfig(variants=("a", "e"), dagger_grid="heldout72")
+    assert TransferConfig(variants=("e",), eval_grids=("heldout72",)).dagger_grid == "thesis56"
 
 
 def test_tiny_transfer_end_to_end(source: Path, tmp_path: Path) -> None:

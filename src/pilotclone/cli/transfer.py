@@ -39,10 +39,14 @@ def transfer(
     full_epochs: Annotated[int, typer.Option(help="Epochs of full fine-tuning (d).")] = 20,
     scratch_epochs: Annotated[int, typer.Option(help="Epochs from scratch (b).")] = 40,
     variants: Annotated[
-        str, typer.Option(help="Variants: a transfer, b scratch, c unchanged, d full.")
+        str,
+        typer.Option(help="Variants: a transfer, b scratch, c unchanged, d full, e a+DAgger."),
     ] = "a,b,c,d",
     grids: Annotated[str, typer.Option(help="Target grids to evaluate on.")] = "thesis56,heldout72",
     every: Annotated[int, typer.Option(help="Evaluate every k-th grid point.")] = 1,
+    dagger_grid: Annotated[
+        str, typer.Option(help="Variant e: the training grid its Limit-DAgger round flies.")
+    ] = "thesis56",
     figures: Annotated[bool, typer.Option(help="Write the thesis' Figs. 4.2-4.7.")] = True,
     xcg: Xcg = 0.35,
     seed: Seed = 0,
@@ -66,6 +70,7 @@ def transfer(
         eval_grids=tuple(g.strip() for g in grids.split(",") if g.strip()),
         eval_every=every,
         xcg=xcg,
+        dagger_grid=dagger_grid,
     )
     res = run_transfer(policy, out, cfg, progress=None if as_json else typer.echo)
     if figures and "a" in cfg.variants:

@@ -120,6 +120,9 @@ class TransferConfig:
     xcg: float = 0.35
     #: variant e's gate: the critical rate-tracking limit (deg/s; the native F-16's, README)
     dagger_limit_dps: float = 26.0
+    #: variant e's round flies these trim points (the training grid; never a held-out one,
+    #: whose labels would then be trained on)
+    dagger_grid: str = "thesis56"
 
     def __post_init__(self) -> None:
         if self.points is None and not (isinstance(self.n_demos, int) and self.n_demos >= 1):
@@ -135,6 +138,12 @@ class TransferConfig:
         bad = [v for v in self.variants if v not in VARIANTS]
         if bad or not self.variants:
             raise UnknownNameError("variant", ",".join(bad) or "(none)", tuple(VARIANTS))
+        if "e" in self.variants and self.dagger_grid.startswith(("heldout", "random")):
+            raise TransferError(
+                f"variant e's Limit-DAgger round would fly the held-out grid "
+                f"{self.dagger_grid!r} and train on its expert labels; give a training grid "
+                "(thesis56, thesis147 or SPEEDS@ALTITUDES)"
+            )
         if self.expert is not None:
             from pilotclone.data.expert_demos import check_expert
 
@@ -466,9 +475,13 @@ def run_transfer(
             res = transfer_a()
         elif v == "e":
             first = transfer_a()
-            say(f"variant e: one Limit-DAgger round on {cfg.eval_grids[0]}")
+            say(f"variant e: one Limit-DAgger round on {cfg.dagger_grid}")
             t0 = time.perf_counter()
-            trims, _, ref = sets[cfg.eval_grids[0]]
+            if cfg.dagger_grid in sets:
+                trims, _, ref = sets[cfg.dagger_grid]
+            else:
+                trims, _ = trim_points(ac, *grid_subset(cfg.dagger_grid, cfg.eval_every))
+                ref = expert_flights(ac, expert, trims, schedule)
             both, labels = _dagger_round(first.checkpoint, runs, ac, expert, schedule, trims,
                                          ref, cfg, out / "variant-e" / "rounds")  # fmt: skip
             t_round = time.perf_counter() - t0
