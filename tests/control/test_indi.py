@@ -25,7 +25,7 @@ from pilotclone.control.identify import (
     identify_schedule,
     load_or_identify,
 )
-from pilotclone.control.indi import INDIConfig, INDIRateController
+from pilotclone.control.indi import INDIConfig, INDIRateController, solve_unpinned
 from pilotclone.data.expert_demos import ExpertDemoSpec, generate_expert_demos
 from pilotclone.evaluate.closed_loop import evaluate_pilot
 from pilotclone.maneuvers import SplitS, assess_split_s
@@ -299,3 +299,23 @@ def test_jsbsim_indi_identifies_tracks_and_flies_the_split_s(jsb) -> None:
     flown = rollout(jsb, ExpertPilot(ctl, SplitS()), trims, maneuver="split-s")
     verdicts = [assess_split_s(flown.time_s, flown.states[i], flown.load_factor[i]) for i in (0, 1)]
     assert all(v.success for v in verdicts), [v.failed() for v in verdicts]
+
+
+def test_a_pinned_surface_gives_up_its_axis_and_the_others_keep_working() -> None:
+    # the native F-16's effectiveness at 750 ft/s (rows p, q, r dot; columns elevator,
+    # aileron, rudder; docs/aircraft.md), with a little coupling
+    g = np.array([[[0.02, -1.03, 0.15], [-0.25, 0.0, 0.01], [0.0, -0.05, -0.087]]] * 3)
+    dv = np.array([[0.3, -2.0, 0.1]] * 3)  # roll right, pull hard
+    lo, hi = np.array([-25.0, -21.5, -30.0]), np.array([25.0, 21.5, 30.0])
+    free = np.array([[-10.0, 0.0, 0.0]])
+    pinned = np.array([[25.0, 0.0, 0.0]])  # elevator at its limit, pushed further
+    surf = np.concatenate([free, pinned, np.array([[-25.0, 0.0, 0.0]])])
+    du = solve_unpinned(g, dv, surf, lo, hi)
+    exact = np.linalg.solve(g, dv[:, :, None])[:, :, 0]
+    # nothing pinned (row 0), or a limit the increment moves away from (row 2): the plain solve
+    assert np.array_equal(du[[0, 2]], exact[[0, 2]])
+    assert exact[1, 0] > 0  # the plain solve would push the elevator past +25
+    # row 1: the elevator is held, roll and yaw are still met by aileron and rudder
+    assert du[1, 0] == 0.0
+    np.testing.assert_allclose((g[1] @ du[1])[[0, 2]], dv[1, [0, 2]], rtol=1e-12)
+    assert abs(du[1, 1]) > 0.1

@@ -30,7 +30,9 @@ increment form the command is ``u + G^-1 (nu - w_dot_now)`` with ``w_dot_now = w
 - u_f)``, the acceleration extrapolated to the surfaces' current positions.
 
 **Limits** are the NDI expert's: the admissible box is the position limits intersected with
-what each surface travels at its rate limit in one period, and a change that leaves it is
+what each surface travels at its rate limit in one period. A surface at its position limit
+that the increment would push further is held and gives up its own axis, the other surfaces
+solving the other axes (:func:`solve_unpinned`); a change that still leaves the box is
 scaled down along its own direction (:func:`saturate_along_direction`). INDI needs no
 anti-windup: the next increment starts from where the surfaces really are.
 
@@ -118,6 +120,39 @@ def saturate_along_direction(surf: Array, du: Array, lo: Array, hi: Array) -> Ar
         s_lo = np.where(target < lo, (lo - surf) / du, 1.0)
     s = np.clip(np.minimum(s_hi, s_lo).min(axis=1), 0.0, 1.0)
     return np.clip(surf + s[:, None] * du, lo, hi)
+
+
+#: the axis each surface (elevator, aileron, rudder) chiefly moves: the row of ``G`` (p, q,
+#: r dot) it is paired with when it is pinned at a limit
+_SURFACE_AXIS = (1, 0, 2)
+
+
+def solve_unpinned(g: Array, dv: Array, surf: Array, lo: Array, hi: Array) -> Array:
+    """Surface increments (B, 3) for the wanted change of angular acceleration ``dv`` (B, 3)
+    through the effectiveness ``g`` (B, 3, 3), with every surface that sits at its position
+    limit (``lo``/``hi``) and would be pushed past it held where it is: its own axis
+    (elevator: q, aileron: p, rudder: r) is given up, and the other surfaces solve the other
+    axes with it held. Without a pinned surface this is ``solve(g, dv)``, exactly. (Scaling the
+    whole increment back along its direction, as :func:`saturate_along_direction` does, would
+    otherwise freeze every surface while one is pinned: a pitch-limited airframe at full
+    nose-up elevator could no longer roll.)"""
+    du = np.linalg.solve(g, dv[:, :, None])[:, :, 0]
+    tol = 1e-9 * np.maximum(1.0, np.abs(hi - lo))
+    pinned = ((surf >= hi - tol) & (du > 0)) | ((surf <= lo + tol) & (du < 0))
+    rows = np.flatnonzero(pinned.any(axis=1))
+    if rows.size == 0:
+        return du
+    gp, vp = g[rows].copy(), dv[rows].copy()
+    for j, axis in enumerate(_SURFACE_AXIS):
+        hit = pinned[rows, j]
+        gp[hit, axis, :] = 0.0
+        gp[hit, axis, j] = 1.0
+        vp[hit, axis] = 0.0
+        # the other axes see the pinned surface held: its column drops out of them
+        gp[hit, :, j] = np.where(np.arange(3) == axis, gp[hit, :, j], 0.0)
+    out = du.copy()
+    out[rows] = np.linalg.solve(gp, vp[:, :, None])[:, :, 0]
+    return out
 
 
 def body_velocity(x: Array) -> tuple[Array, Array, Array]:
@@ -298,7 +333,7 @@ class INDIRateController:
         self.tracked_reference = ref
         nu = np.asarray(cfg.bandwidth_rps) * (ref - x[:, 6:9])
         now = acc + np.einsum("bij,bj->bi", g, surf - uf)  # acceleration at today's surfaces
-        du = np.linalg.solve(g, (nu - now)[:, :, None])[:, :, 0]
+        du = solve_unpinned(g, nu - now, surf, self.limits.low[1:4], self.limits.high[1:4])
         reach = self.limits.rate[1:4] * cfg.command_period_s
         lo = np.maximum(self.limits.low[1:4], surf - reach)
         hi = np.minimum(self.limits.high[1:4], surf + reach)
