@@ -121,13 +121,16 @@ def test_points_spread_and_parse() -> None:
     with pytest.raises(TransferError, match="held-out grid 'heldout72' and train on its"):
         TransferConfig(variants=("a", "e"), dagger_grid="heldout72")
     assert TransferConfig(variants=("e",), eval_grids=("heldout72",)).dagger_grid == "thesis56"
+    with pytest.raises(Exception, match="unknown grid 'thesis99'; valid: thesis56"):
+        TransferConfig(variants=("e",), dagger_grid="thesis99")
 
 
 def test_tiny_transfer_end_to_end(source: Path, tmp_path: Path) -> None:
     """1 demonstration, 1 epoch, native F-16 as the target (NDI expert), 2 evaluation points."""
     out = tmp_path / "tr"
+    # evaluated on held-out points only: variant e's round still flies thesis56 (2 points)
     cfg = TransferConfig(target="f16", n_demos=1, epochs=1, full_epochs=1, scratch_epochs=1,
-                         eval_grids=("thesis56",), eval_every=28,
+                         eval_grids=("heldout72",), eval_every=36,
                          variants=("a", "b", "c", "d", "e"))  # fmt: skip
     res = run_transfer(source, out, cfg)
     rows = {r["variant"]: r for r in res.rows}
@@ -137,7 +140,9 @@ def test_tiny_transfer_end_to_end(source: Path, tmp_path: Path) -> None:
     labels = rows["e"]["expert_labels"]
     assert labels > 0 and rows["e"]["target_samples"] == 705 + labels
     assert (out / "variant-e" / "rounds" / "round-000.json").is_file()
-    assert all(r["thesis56_runs"] == 2 and r["thesis56_expert_success"] == 2 for r in res.rows)
+    assert all(r["heldout72_runs"] == 2 and r["heldout72_expert_success"] == 2 for r in res.rows)
+    rnd = json.loads((out / "variant-e" / "rounds" / "round-000.json").read_text())
+    assert rnd["labels_aggregated"] == labels
     ck = load_checkpoint(out)  # OUT/checkpoints/best.pt: variant a
     assert ck.context["aircraft"] == "f16" and ck.context["expert"] == "ndi"
     assert ck.training["variant"] == "a" and ck.config.lr == 1e-5

@@ -144,6 +144,10 @@ class TransferConfig:
                 f"{self.dagger_grid!r} and train on its expert labels; give a training grid "
                 "(thesis56, thesis147 or SPEEDS@ALTITUDES)"
             )
+        if "e" in self.variants:
+            from pilotclone.sim.grids import spec_points
+
+            spec_points(self.dagger_grid)  # an unknown grid names the valid ones, before work
         if self.expert is not None:
             from pilotclone.data.expert_demos import check_expert
 
