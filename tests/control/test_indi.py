@@ -261,6 +261,43 @@ def test_cli_evaluate_and_demos_fly_the_indi_expert(
     assert par.table.equals(one.table) and [r["expert"] for r in par.runs] == ["indi"] * 2
 
 
+#: Fast points where the NDI expert's end state suffers in moderate turbulence (heldout72's
+#: failures were 775-925 ft/s, 10,700-16,400 ft).
+GUSTY = ((775.0, 12000.0), (825.0, 15000.0), (875.0, 16500.0), (925.0, 12000.0),
+         (925.0, 10500.0), (875.0, 10500.0))  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_indi_rejects_turbulence_the_ndi_expert_does_not(
+    f16: F16, schedule: EffectivenessSchedule, seed: int
+) -> None:
+    """The NDI expert inverts the model without the gust, so the gust's moments are an
+    unmodelled disturbance its proportional rate loop only divides by the bandwidth; the INDI
+    expert measures the angular acceleration the gust causes and cancels it the next sample.
+    In moderate turbulence (both 8-g experts, same seed, same gusts) the INDI's rate-tracking
+    error over the last 5 s (level flight after the recovery) is 3-7 times smaller on every
+    axis (seed 0: p 1.4 against 6.2 deg/s RMS, r 0.46 against 3.3), and it flies every point,
+    where the NDI expert ends one with its body rates over the verdict's 10 deg/s."""
+    from pilotclone.data.expert_demos import guided_expert
+    from pilotclone.sim.disturbances import parse_disturbances
+
+    trims = f16.trim_batch([v for v, _ in GUSTY], [h for _, h in GUSTY])
+    gusts = parse_disturbances("turbulence-moderate", seed=seed)
+    rms, ok = {}, {}
+    for name in ("ndi:max-g=8", "indi:max-g=8"):
+        pilot = guided_expert(f16, name, schedule=schedule)
+        tr = rollout(f16, pilot, trims, maneuver="split-s", disturbance=gusts)
+        err = np.degrees(tr.states[:, -125:, 6:9] - tr.reference_rates[:, -125:])
+        rms[name] = np.sqrt(np.mean(err**2, axis=(0, 1)))
+        ok[name] = sum(
+            assess_split_s(tr.time_s, tr.states[i], tr.load_factor[i]).success
+            for i in range(len(GUSTY))
+        )
+    assert np.all(rms["indi:max-g=8"] < 0.5 * rms["ndi:max-g=8"]), rms
+    assert rms["indi:max-g=8"][0] < 2.5, rms  # roll rate within 2.5 deg/s RMS
+    assert ok["indi:max-g=8"] == len(GUSTY) > ok["ndi:max-g=8"], ok
+
+
 # --- JSBSim ----------------------------------------------------------------------------
 
 
