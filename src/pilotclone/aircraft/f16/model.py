@@ -204,7 +204,9 @@ class F16:
         else:
             kern = k.rk4_batch_parallel_wind if parallel else k.rk4_batch_serial_wind
             kern(*args, _wind(gust, x.shape[0]))
-        if not math.isfinite(x_new.sum()):
+        with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: a departed row
+            total = x_new.sum()
+        if not math.isfinite(total):
             bad = np.flatnonzero(~np.isfinite(x_new).all(axis=1))
             if bad.size:
                 raise SimulationDivergedError(
