@@ -25,6 +25,7 @@ from pilotclone.learn.transfer import (
     parse_points,
     run_transfer,
     spread_points,
+    target_expert,
 )
 from pilotclone.policy import PolicyConfig
 from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint, save_checkpoint
@@ -151,6 +152,21 @@ def test_tiny_transfer_end_to_end(source: Path, tmp_path: Path) -> None:
     assert "| a | transfer" in (out / "comparison.md").read_text()
     with pytest.raises(TransferError, match="exists and is not empty"):
         run_transfer(source, out, cfg)
+
+
+def test_the_target_expert_keeps_the_sources_load_factor_limit() -> None:
+    class Stepped:  # an aircraft that offers no equations of motion (as JSBSim's)
+        pass
+
+    f16 = F16()
+    assert target_expert(f16) == "ndi" and target_expert(Stepped()) == "indi"  # type: ignore[arg-type]
+    # a pilot that learned from an 8-g expert meets the target's expert at 8 g
+    assert target_expert(f16, source="ndi:max-g=8") == "ndi:max-g=8"
+    assert target_expert(Stepped(), source="ndi:max-g=8") == "indi:max-g=8"  # type: ignore[arg-type]
+    assert target_expert(Stepped(), source="indi") == "indi"  # type: ignore[arg-type]
+    assert target_expert(Stepped(), source="not-an-expert") == "indi"  # type: ignore[arg-type]
+    # an expert asked for is flown as asked
+    assert target_expert(Stepped(), "ndi", source="indi:max-g=8") == "ndi"  # type: ignore[arg-type]
 
 
 def test_compare_models_reproduces_the_textbook_trim() -> None:

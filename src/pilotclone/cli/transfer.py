@@ -29,7 +29,10 @@ def transfer(
     ] = None,
     expert: Annotated[
         str | None,
-        typer.Option(help="Target expert: ndi or indi (default: ndi if it has equations)."),
+        typer.Option(
+            help="Target expert: ndi or indi, or NAME:max-g=G (default: ndi if it has "
+            "equations, else indi, at the load-factor limit of the policy's own expert)."
+        ),
     ] = None,
     scaling: Annotated[
         str, typer.Option(help="Input scaler: refit (on the target demos) or keep (source's).")

@@ -101,7 +101,8 @@ class TransferConfig:
     n_demos: int = 4
     #: trim points (speed ft/s, altitude ft) of the demonstrations; None: :func:`spread_points`
     points: tuple[tuple[float, float], ...] | None = None
-    #: the target's expert; None: ``ndi`` where the target has equations, else ``indi``
+    #: the target's expert; None: ``ndi`` where the target has equations, else ``indi``, at
+    #: the load-factor limit of the policy's own expert (:func:`target_expert`)
     expert: str | None = None
     scaling: str = "keep"
     lr: float = THESIS_TRANSFER_LR
@@ -205,14 +206,24 @@ def _expert_words(expert: str) -> str:
     return kind.upper() + (f" ({opts})" if opts else "")
 
 
-def target_expert(aircraft: Aircraft, expert: str | None = None) -> str:
+def target_expert(aircraft: Aircraft, expert: str | None = None, source: str | None = None) -> str:
     """The target's expert: ``expert`` if given, else NDI where the aircraft offers its
-    equations of motion, INDI where it does not."""
+    equations of motion, INDI where it does not, at the load-factor limit of the expert the
+    policy learned from (``source``, its flight context's expert: a pilot trained on
+    ``ndi:max-g=8`` transfers to ``indi:max-g=8``, the margin it learned to fly with)."""
     from pilotclone.aircraft.base import has_equations
+    from pilotclone.data.expert_demos import ExpertSpec, parse_expert
 
     if expert is not None:
         return expert
-    return "ndi" if has_equations(aircraft) else "indi"
+    kind = "ndi" if has_equations(aircraft) else "indi"
+    max_g = None
+    if source:
+        try:
+            max_g = parse_expert(source).max_g
+        except (ValueError, KeyError):  # an expert this version does not know: the default
+            max_g = None
+    return ExpertSpec(kind, max_g).name
 
 
 def check_controls(ckpt: PolicyCheckpoint, aircraft: Aircraft) -> None:
@@ -413,9 +424,9 @@ def run_transfer(
         )
     ac = aircraft if aircraft is not None else get_aircraft(cfg.target, xcg=cfg.xcg)
     check_controls(source, ac)
-    expert = target_expert(ac, cfg.expert)
-    ctx = flight_context(ac, expert=expert)
     src_ctx = context_of(source)
+    expert = target_expert(ac, cfg.expert, source=src_ctx.get("expert"))
+    ctx = flight_context(ac, expert=expert)
     diff = check_flight_context(source, ctx, allow_mismatch=True)  # transfer is told to
     if (out / "transfer.json").is_file() or (out.exists() and any(out.iterdir())):
         raise TransferError(f"{out}: exists and is not empty; choose another --out")
