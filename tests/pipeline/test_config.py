@@ -94,15 +94,11 @@ def test_limit_dart_profile_is_the_measured_loop() -> None:
 
 
 def test_robust_profile_is_the_measured_loop() -> None:
-    # README "Rounds in turbulence: the robust pilot": the limit-dart loop with its rounds in
-    # moderate turbulence, two iterations, three members flown as one
+    # README "Rounds in turbulence: the robust pilot": the limit-dart loop on the 7.5-g INDI
+    # expert with its rounds in moderate turbulence, two iterations, three members as one
     c, ld = load_config("robust"), load_config("limit-dart")
-    assert (c.demos, c.train, c.critical, c.transfer) == (
-        ld.demos,
-        ld.train,
-        ld.critical,
-        ld.transfer,
-    )
+    assert c.demos == replace(ld.demos, expert="indi:max-g=7.5")
+    assert (c.train, c.critical, c.transfer) == (ld.train, ld.critical, ld.transfer)
     assert c.dagger == replace(ld.dagger, turbulence="turbulence-moderate", iterations=2)
     assert c.ensemble.members == 3 and c.robustness.pilots == ("ensemble", "dagger")
     assert c.robustness.disturbances == ("offsets", "turbulence-moderate")
