@@ -204,16 +204,14 @@ class F16:
         else:
             kern = k.rk4_batch_parallel_wind if parallel else k.rk4_batch_serial_wind
             kern(*args, _wind(gust, x.shape[0]))
-        with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: a departed row
-            total = x_new.sum()
-        if not math.isfinite(total):
+        # the cheap whole-batch test first (not a sum: a departed row's inf - inf would warn)
+        if not np.isfinite(x_new).all():
             bad = np.flatnonzero(~np.isfinite(x_new).all(axis=1))
-            if bad.size:
-                raise SimulationDivergedError(
-                    f"F-16 simulation diverged: non-finite state in batch rows "
-                    f"{bad[:10].tolist()} (last finite states kept; check commands and dt={dt})",
-                    rows=bad.tolist(),
-                )
+            raise SimulationDivergedError(
+                f"F-16 simulation diverged: non-finite state in batch rows "
+                f"{bad[:10].tolist()} (last finite states kept; check commands and dt={dt})",
+                rows=bad.tolist(),
+            )
         self._x, self._act = x_new, act_new
         v = x_new.view()
         v.setflags(write=False)
