@@ -211,19 +211,19 @@ def target_expert(aircraft: Aircraft, expert: str | None = None, source: str | N
     equations of motion, INDI where it does not, at the load-factor limit of the expert the
     policy learned from (``source``, its flight context's expert: a pilot trained on
     ``ndi:max-g=8`` transfers to ``indi:max-g=8``, the margin it learned to fly with)."""
-    from pilotclone.aircraft.base import has_equations
     from pilotclone.data.expert_demos import ExpertSpec, parse_expert
+    from pilotclone.errors import UnknownNameError
+    from pilotclone.evaluate.closed_loop import default_expert
 
     if expert is not None:
         return expert
-    kind = "ndi" if has_equations(aircraft) else "indi"
     max_g = None
     if source:
         try:
             max_g = parse_expert(source).max_g
-        except (ValueError, KeyError):  # an expert this version does not know: the default
+        except (UnknownNameError, ValueError):  # a context written by another version
             max_g = None
-    return ExpertSpec(kind, max_g).name
+    return ExpertSpec(default_expert(aircraft), max_g).name
 
 
 def check_controls(ckpt: PolicyCheckpoint, aircraft: Aircraft) -> None:
