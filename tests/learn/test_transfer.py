@@ -154,6 +154,36 @@ def test_tiny_transfer_end_to_end(source: Path, tmp_path: Path) -> None:
         run_transfer(source, out, cfg)
 
 
+def test_variant_f_runs_the_limit_dagger_loop_on_the_target(source: Path, tmp_path: Path) -> None:
+    """a, then the loop (one iteration, one epoch, one training point): its folder, its labels
+    counted as target data, the target's flight context; a held-out loop grid is refused."""
+    out = tmp_path / "tr"
+    # two demonstrations and the round's run: the three runs the retraining's split needs
+    cfg = TransferConfig(target="f16", n_demos=2, epochs=1, eval_grids=("heldout72",),
+                         eval_every=36, variants=("a", "f"), dagger_grid="600@10000",
+                         loop_iterations=1, loop_epochs=1)  # fmt: skip
+    res = run_transfer(source, out, cfg)
+    rows = {r["variant"]: r for r in res.rows}
+    loop = out / "variant-f" / "loop"
+    summary = json.loads((loop / "summary.json").read_text())
+    assert [r["iteration"] for r in summary] == [0, 1]
+    chosen = json.loads((loop / "final.json").read_text())["iteration"]
+    labels = summary[1]["labels_aggregated"] if chosen == 1 else 0
+    assert summary[1]["labels_aggregated"] > 0  # the untrained pilot hands over to the expert
+    assert rows["f"]["expert_labels"] == labels and rows["f"]["target_samples"] == 2 * 705 + labels
+    assert rows["f"]["heldout72_runs"] == 2 and rows["f"]["heldout72_expert_success"] == 2
+    dagger = json.loads((loop / "dagger.json").read_text())
+    assert dagger["aircraft"] == "f16" and dagger["config"]["train_grid"] == "600@10000"
+    assert dagger["config"]["eval_grids"] == ["600@10000"]  # the held-out grid is never flown
+    ck = load_checkpoint(out / "variant-f" / "checkpoints" / "best.pt")
+    assert ck.context["aircraft"] == "f16" and ck.training["variant"] == "f"
+    assert "| f | transfer + the Limit-DAgger loop" in (out / "comparison.md").read_text()
+    with pytest.raises(TransferError, match="variant f's Limit-DAgger round would fly"):
+        TransferConfig(variants=("f",), dagger_grid="heldout72")
+    with pytest.raises(TransferError, match="loop_epochs must be an integer >= 1"):
+        TransferConfig(variants=("f",), loop_epochs=0)
+
+
 def test_the_target_expert_keeps_the_sources_load_factor_limit() -> None:
     class Stepped:  # an aircraft that offers no equations of motion (as JSBSim's)
         pass

@@ -43,13 +43,22 @@ def transfer(
     scratch_epochs: Annotated[int, typer.Option(help="Epochs from scratch (b).")] = 40,
     variants: Annotated[
         str,
-        typer.Option(help="Variants: a transfer, b scratch, c unchanged, d full, e a+DAgger."),
+        typer.Option(
+            help="Variants: a transfer, b scratch, c unchanged, d full, e a + one DAgger "
+            "round (two layers), f a + the Limit-DAgger loop (every layer)."
+        ),
     ] = "a,b,c,d",
     grids: Annotated[str, typer.Option(help="Target grids to evaluate on.")] = "thesis56,heldout72",
     every: Annotated[int, typer.Option(help="Evaluate every k-th grid point.")] = 1,
     dagger_grid: Annotated[
-        str, typer.Option(help="Variant e: the training grid its Limit-DAgger round flies.")
+        str, typer.Option(help="Variants e, f: the training grid their Limit-DAgger rounds fly.")
     ] = "thesis56",
+    loop_iterations: Annotated[
+        int, typer.Option(help="Variant f: Limit-DAgger iterations on the target.")
+    ] = 1,
+    loop_epochs: Annotated[
+        int, typer.Option(help="Variant f: epochs of each retraining (closed-loop choice).")
+    ] = 10,
     figures: Annotated[bool, typer.Option(help="Write the thesis' Figs. 4.2-4.7.")] = True,
     xcg: Xcg = 0.35,
     seed: Seed = 0,
@@ -74,6 +83,8 @@ def transfer(
         eval_every=every,
         xcg=xcg,
         dagger_grid=dagger_grid,
+        loop_iterations=loop_iterations,
+        loop_epochs=loop_epochs,
     )
     res = run_transfer(policy, out, cfg, progress=None if as_json else typer.echo)
     if figures and "a" in cfg.variants:

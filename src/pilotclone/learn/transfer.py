@@ -19,7 +19,15 @@ Variants (:data:`VARIANTS`), all trained on the same target demonstrations and e
   with the target's expert, critical limit ``dagger_limit_dps``), the expert's corrective
   labels are aggregated (:class:`~pilotclone.learn.dagger.CriticalData`) and ``a`` is
   fine-tuned again, the same way, on the demonstrations plus that round (its labels are
-  counted as target data).
+  counted as target data);
+* ``f`` ``a`` followed by the Limit-DAgger loop itself on the target
+  (:func:`pilotclone.learn.dagger.run_dagger` with the target aircraft and the target
+  demonstrations, ``loop_iterations`` iterations on ``dagger_grid``): every layer retrained,
+  warm-started from ``a`` at its rate, the epoch of each retraining and the final iteration
+  chosen by closed-loop success on ``dagger_grid`` (never a held-out grid). Its target
+  samples are the demonstrations plus the expert labels of the rounds the final policy was
+  trained on. Measured on ``jsbsim:f16:surface`` (docs/transfer.md) it is the best variant:
+  e fine-tunes two layers on one round and loses what ``a`` had, f adds 7-17 held-out runs.
 
 Input scaling (``scaling``): ``keep`` (the default) keeps the source's min-max scaler, the one
 the frozen encoder learned with; ``refit`` fits it on the target demonstrations (what ``b``
@@ -42,6 +50,8 @@ On disk (``OUT``)::
     OUT/variant-X/metrics.jsonl      one line per epoch (prediction MSE per actuator, seconds)
     OUT/variant-X/evaluation.json    closed loop on the target's grids (``evaluate --save``'s
                                      format: ``grids``, ``aircraft``, ``policy``)
+    OUT/variant-f/start.pt, loop/    variant f: the loop's starting policy (a) and the loop
+                                     (``pilotclone dagger``'s folder: rounds, iterations)
     OUT/checkpoints/best.pt          the transferred pilot (variant a)
     OUT/comparison.json, comparison.md   the table of the variants
 """
@@ -81,6 +91,7 @@ VARIANTS: dict[str, str] = {
     "c": "source policy unchanged",
     "d": "full fine-tuning",
     "e": "transfer + 1 Limit-DAgger round",
+    "f": "transfer + the Limit-DAgger loop",
 }
 SCALINGS = ("refit", "keep")
 #: the thesis' fine-tuning learning rate (ch. 4)
@@ -124,11 +135,15 @@ class TransferConfig:
     #: variant e's round flies these trim points (the training grid; never a held-out one,
     #: whose labels would then be trained on)
     dagger_grid: str = "thesis56"
+    #: variant f: the loop's iterations and each retraining's epochs (the loop's defaults)
+    loop_iterations: int = 1
+    loop_epochs: int = 10
 
     def __post_init__(self) -> None:
         if self.points is None and not (isinstance(self.n_demos, int) and self.n_demos >= 1):
             raise TransferError(f"--demos must be an integer >= 1, got {self.n_demos!r}")
-        for name in ("epochs", "scratch_epochs", "full_epochs", "batch_size", "eval_every"):
+        for name in ("epochs", "scratch_epochs", "full_epochs", "batch_size", "eval_every",
+                     "loop_iterations", "loop_epochs"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise TransferError(f"{name} must be an integer >= 1, got {v!r}")
@@ -139,13 +154,14 @@ class TransferConfig:
         bad = [v for v in self.variants if v not in VARIANTS]
         if bad or not self.variants:
             raise UnknownNameError("variant", ",".join(bad) or "(none)", tuple(VARIANTS))
-        if "e" in self.variants and self.dagger_grid.startswith(("heldout", "random")):
+        loops = [v for v in ("e", "f") if v in self.variants]
+        if loops and self.dagger_grid.startswith(("heldout", "random")):
             raise TransferError(
-                f"variant e's Limit-DAgger round would fly the held-out grid "
+                f"variant {loops[0]}'s Limit-DAgger round would fly the held-out grid "
                 f"{self.dagger_grid!r} and train on its expert labels; give a training grid "
                 "(thesis56, thesis147 or SPEEDS@ALTITUDES)"
             )
-        if "e" in self.variants:
+        if loops:
             from pilotclone.sim.grids import spec_points
 
             spec_points(self.dagger_grid)  # an unknown grid names the valid ones, before work
@@ -504,6 +520,9 @@ def run_transfer(
                             epochs=cfg.epochs, batch_size=cfg.batch_size,
                             seed=cfg.seed)  # fmt: skip
             res.seconds += first.seconds + t_round
+        elif v == "f":
+            first = transfer_a()
+            res, labels = _dagger_loop(first, out, ac, ctx, cfg, policy, say)
         elif v == "d":
             res = fine_tune(source, runs, mode="full", lr=cfg.lr, epochs=cfg.full_epochs,
                             scaler=scaler, batch_size=cfg.batch_size, seed=cfg.seed)  # fmt: skip
@@ -538,7 +557,7 @@ def run_transfer(
             "target_samples": (n_samples + labels) if v != "c" else 0,
             "expert_labels": labels,
             "epochs": len(res.metrics),
-            "lr": res.checkpoint.training.get("lr"),
+            "lr": res.checkpoint.training.get("lr") or res.checkpoint.config.lr,
             "fine_tune_s": round(res.seconds, 2),
             "final_train_loss": res.metrics[-1]["train_loss"] if res.metrics else None,
             "open_tensors": res.trainable if v != "c" else [],
@@ -559,6 +578,53 @@ def run_transfer(
         with atomic_path(out / "checkpoints" / "best.pt") as tmp:
             shutil.copyfile(out / "variant-a" / "checkpoints" / "best.pt", tmp)
     return TransferResult(out, rows, n_samples)
+
+
+def _dagger_loop(
+    first: FineTuneResult,
+    out: Path,
+    ac: Aircraft,
+    ctx: dict[str, Any],
+    cfg: TransferConfig,
+    policy: str | Path,
+    say: Callable[[str], None],
+) -> tuple[FineTuneResult, int]:
+    """Variant f: the Limit-DAgger loop on the target from the transferred pilot ``first``
+    (saved as ``OUT/variant-f/start.pt`` with the target's flight context), in
+    ``OUT/variant-f/loop``; its final policy, the selected iteration's epochs and the time of
+    both, and how many expert labels that policy was trained on."""
+    from pilotclone.learn.bc import read_metrics
+    from pilotclone.learn.dagger import DaggerConfig, run_dagger
+
+    fdir = out / "variant-f"
+    start = replace(
+        first.checkpoint,
+        aircraft=ac.name,
+        context=ctx,
+        training={**first.checkpoint.training, "variant": "a", "source": str(policy)},
+    )
+    start_path = save_checkpoint(start, fdir / "start.pt")
+    say(f"variant f: the Limit-DAgger loop on {cfg.dagger_grid}, {cfg.loop_iterations} "
+        "iteration(s)")  # fmt: skip
+    t0 = time.perf_counter()
+    dcfg = DaggerConfig(
+        method="limit",
+        iterations=cfg.loop_iterations,
+        limit_dps=cfg.dagger_limit_dps,
+        max_epochs=cfg.loop_epochs,
+        train_grid=cfg.dagger_grid,
+        eval_grids=(cfg.dagger_grid,),
+        seed=cfg.seed,
+    )
+    loop = run_dagger(start_path, out / "target", fdir / "loop", dcfg, aircraft=cfg.target,
+                      xcg=cfg.xcg, progress=say)  # fmt: skip
+    seconds = first.seconds + time.perf_counter() - t0
+    k = loop.selected
+    labels = sum(
+        int(r.get("labels_aggregated") or 0) for r in loop.rows if 1 <= r["iteration"] <= k
+    )
+    metrics = read_metrics(fdir / "loop" / f"iter-{k}" / "train") if k else first.metrics
+    return FineTuneResult(load_checkpoint(loop.final_policy), metrics, seconds), labels
 
 
 def _dagger_round(

@@ -230,8 +230,9 @@ class TransferSection:
                                       "target aircraft (none: no transfer)")  # fmt: skip
     demos: int = option(4, "target demonstrations, spread over the envelope", low=1, high=147)
     variants: tuple[str, ...] = option(("a", "c"), "a transfer, b from scratch, c unchanged, "
-                                       "d full fine-tuning, e a + one Limit-DAgger round",
-                                       choices=("a", "b", "c", "d", "e"))  # fmt: skip
+                                       "d full fine-tuning, e a + one Limit-DAgger round, "
+                                       "f a + one iteration of the Limit-DAgger loop",
+                                       choices=("a", "b", "c", "d", "e", "f"))  # fmt: skip
     grids: tuple[str, ...] = option(("heldout72",), "the target's evaluation grids")
     every: int = option(1, "evaluate every k-th point of each grid", low=1, high=1000)
     epochs: int = option(200, "transfer fine-tuning epochs (lr 1e-5)", low=1, high=100_000)
