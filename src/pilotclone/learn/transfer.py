@@ -673,7 +673,7 @@ def write_comparison(
         cells = [
             r["variant"],
             r["what"],
-            f"{r['target_samples']:,} ({r['demos']} demos + {r['expert_labels']})",
+            f"{r['target_samples']:,} ({r['demos']} demos + {r['expert_labels']:,})",
             f"{r['epochs']} @ {r['lr']:g}" if r["epochs"] else "-",
             f"{r['fine_tune_s']:.1f}",
         ]
