@@ -218,6 +218,23 @@ def test_the_envelope_guard_band_is_configured_and_validated() -> None:
         DaggerConfig(guard_back_g=6.0)
 
 
+def test_the_retrainings_learning_rate_is_the_starting_policys_unless_given(
+    one_loop: Path, bc_policy: Path, small_demos: Path, tmp_path: Path
+) -> None:
+    from pilotclone.policy.checkpoint import load_checkpoint
+
+    kept = load_checkpoint(one_loop / "iter-1" / "train" / "checkpoints" / "best.pt")
+    assert kept.config.lr == NET.lr  # lr=None: the starting policy's own
+    cfg = DaggerConfig(iterations=1, lr=7e-4, **{**LOOP, "eval_grids": ()})
+    run_dagger(bc_policy, small_demos, tmp_path / "d", cfg)
+    given = load_checkpoint(tmp_path / "d" / "iter-1" / "train" / "checkpoints" / "best.pt")
+    assert given.config.lr == 7e-4
+    assert json.loads((tmp_path / "d" / "dagger.json").read_text())["config"]["lr"] == 7e-4
+    for bad in (0.0, -1e-3, float("nan"), float("inf")):
+        with pytest.raises(DaggerError, match="lr must be a finite number > 0"):
+            DaggerConfig(lr=bad)
+
+
 def test_a_round_with_offsets_flies_every_copy(bc_policy: Path, small_demos: Path, tmp_path):
     out = tmp_path / "d"
     run_dagger(bc_policy, small_demos, out, DaggerConfig(iterations=1, offsets=1, **LOOP))

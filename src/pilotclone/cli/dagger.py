@@ -113,6 +113,13 @@ def dagger(
     beta0: Annotated[float, typer.Option(help="DAgger: expert share, iteration 1.")] = 0.5,
     noise: Annotated[float, typer.Option(help="DART: noise, fraction of limits.")] = 0.05,
     epochs: Annotated[int, typer.Option(help="Epoch limit of each retraining.")] = 10,
+    lr: Annotated[
+        float | None,
+        typer.Option(
+            help="Retraining: Adam learning rate (default: the starting policy's own, 1e-5 "
+            "for a transferred pilot)."
+        ),
+    ] = None,
     select: Annotated[
         str,
         typer.Option(
@@ -193,6 +200,7 @@ def dagger(
         offsets=offsets,
         round_disturbance=turbulence,
         max_epochs=epochs,
+        lr=lr,
         select=select,
         warm_start=not from_scratch,
         seed=seed,

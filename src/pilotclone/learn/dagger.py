@@ -134,6 +134,9 @@ class DaggerConfig:
     #: the retrainings' extra elevator loss weight above ``PolicyConfig.limit_weight_from_g``
     #: (None: the starting policy's own; see ``PolicyConfig.limit_weight``)
     limit_weight: float | None = None
+    #: the retrainings' Adam learning rate (None: the starting policy's own; a transferred
+    #: pilot's is the thesis' fine-tuning rate, 1e-5, a behaviour-cloned one's 1e-3)
+    lr: float | None = None
     #: training budget of each retraining (a warm start needs fewer epochs than BC)
     max_epochs: int = 10
     patience: int = 4
@@ -179,6 +182,8 @@ class DaggerConfig:
             ) from None
         if self.limit_weight is not None and not 0.0 <= self.limit_weight < float("inf"):
             raise DaggerError(f"limit_weight must be a finite number >= 0, got {self.limit_weight}")
+        if self.lr is not None and not 0.0 < self.lr < float("inf"):
+            raise DaggerError(f"lr must be a finite number > 0, got {self.lr}")
         if not (self.margin > 0 and self.lead_in_s >= 0 and self.dart_noise >= 0):
             raise DaggerError("margin must be > 0, lead_in_s and dart_noise >= 0")
         if not 0.0 <= self.beta0 <= 1.0:
@@ -573,6 +578,7 @@ def run_dagger(
         pc = replace(
             current.config,
             max_epochs=cfg.max_epochs if cfg.warm_start else current.config.max_epochs,
+            lr=current.config.lr if cfg.lr is None else cfg.lr,
             limit_weight=(
                 current.config.limit_weight if cfg.limit_weight is None else cfg.limit_weight
             ),
