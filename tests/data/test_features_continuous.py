@@ -305,3 +305,26 @@ def test_dcm20_is_dcm24_without_the_controls(through_vertical) -> None:
     assert len(feature_names("dcm20")) == 20 and len(keep) == 20
     assert not {"throttle", "elevator", "aileron", "rudder"} & set(feature_names("dcm20"))
     np.testing.assert_array_equal(f20, f24[..., keep])
+
+
+def test_dcm21_is_dcm20_with_the_mach_number(through_vertical) -> None:
+    """dcm20's columns in their order, then the Mach number from airspeed and altitude (the
+    native F-16's own air-data model) before time."""
+    from pilotclone.aircraft.f16.kernel import atmosphere
+    from pilotclone.data.features import mach_number
+
+    traj, limits = through_vertical
+    f20, f21 = _features(traj, limits, "dcm20"), _features(traj, limits, "dcm21")
+    names = feature_names("dcm21")
+    assert len(names) == 21 and names[-2:] == ("mach", "time_s")
+    keep = [i for i, n in enumerate(names) if n != "mach"]
+    np.testing.assert_array_equal(f21[..., keep], f20)
+    vt, h = traj.states[..., 0], traj.states[..., 11]
+    ok = np.isfinite(f21[..., -2])
+    want = np.vectorize(lambda v, a: atmosphere(v, a)[0])(vt[ok], h[ok])
+    np.testing.assert_allclose(f21[..., -2][ok], want, rtol=1e-12)
+    # the standard sea-level speed of sound, 1116.45 ft/s (U.S. Standard Atmosphere 1976), to
+    # within the model's rounding (519 deg R for the standard's 518.67: 3e-4)
+    assert mach_number(1116.45, 0.0) == pytest.approx(1.0, abs=4e-4)
+    # the stratosphere's constant temperature (390 deg R above 35,000 ft)
+    assert mach_number(900.0, 40000.0) == pytest.approx(mach_number(900.0, 50000.0))

@@ -71,4 +71,7 @@ Save = Annotated[Path | None, typer.Option(help="Write flown runs (Parquet) and 
 AsJson = Annotated[bool, typer.Option("--json", help="Print JSON.")]
 Workers = Annotated[int, typer.Option(help="Processes to fly the grid with.")]
 Seed = Annotated[int, typer.Option(help="Seed of initialisation and shuffling.")]
-Features = Annotated[str, typer.Option(help="Feature set: thesis18, invariant20 or dcm24.")]
+Features = Annotated[
+    str,
+    typer.Option(help="Feature set: thesis18, invariant20, dcm24, dcm20 or dcm21 (dcm20 + Mach)."),
+]

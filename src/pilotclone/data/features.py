@@ -45,6 +45,14 @@ rate not among its eight largest inputs, and the aileron's is to the past ailero
 the roll rate not among its eight largest. ``dcm20`` leaves only the states (and time):
 ``[Vt, alpha, beta, dcm_fx .. dcm_dz, P, Q, R, x_fwd, x_right, dh, an, t]``.
 
+``dcm21`` is ``dcm20`` with the flight Mach number after ``an``. None of the other sets
+carries the absolute altitude (``dh`` is the change from the start), so a pilot cannot tell
+the same true airspeed at 10,000 ft from 20,000 ft, where the speed of sound differs by 4 %.
+An airframe whose pitch stiffness changes with Mach (JSBSim's F-16: ``Cma_M`` in its pitch
+moment, docs/transfer.md) needs another elevator per g at the same airspeed at another
+altitude. The Mach number is computed from the true airspeed and the altitude with the
+Stevens & Lewis air-data model (:func:`mach_number`).
+
 Controls enter normalised (throttle 0..1, surfaces -1..1 of their limits) as applied.
 
 Scaling: the learned pilot sees every feature min-max scaled to [0, 1] by a ``MinMaxScaler``
@@ -139,6 +147,7 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {
 FEATURE_SETS["dcm20"] = tuple(
     f for f in FEATURE_SETS["dcm24"] if f not in ("throttle", "elevator", "aileron", "rudder")
 )
+FEATURE_SETS["dcm21"] = (*FEATURE_SETS["dcm20"][:-1], "mach", "time_s")
 
 #: Natural [low, high] of features whose scaling is fixed rather than fitted on training data.
 FIXED_RANGES: dict[str, tuple[float, float]] = {n: (-1.0, 1.0) for n in DCM_NAMES}
@@ -156,6 +165,23 @@ def attitude_dcm(phi: Array, theta: Array, psi: Array) -> Array:
     component along level axis i of body axis j. Pass ``psi - psi0`` for the frame of heading
     ``psi0``. Continuous in the attitude for any Euler angles, wrapped or not."""
     return euler_to_dcm(phi, theta, psi)
+
+
+def mach_number(vt_fps: Array, altitude_ft: Array) -> Array:
+    """Flight Mach number at true airspeed ``vt_fps`` and altitude ``altitude_ft`` (any
+    matching shapes): the speed of sound of Stevens & Lewis' air-data subroutine ADC
+    (*Aircraft Control and Simulation*, Appendix A), a temperature
+    of 519 (1 - 0.703e-5 h) deg R below 35,000 ft and 390 deg R above, gamma 1.4,
+    R = 1716.3 ft lbf / (slug deg R); the constants are those of the native F-16
+    (``pilotclone.aircraft.f16.data``)."""
+    from pilotclone.aircraft.f16 import data as d
+
+    h = np.asarray(altitude_ft, dtype=np.float64)
+    temp = np.where(
+        h < d.TROPOPAUSE_FT, d.T0_RANKINE * (1.0 - d.TEMP_LAPSE_PER_FT * h),
+        d.T_STRATOSPHERE_RANKINE,
+    )  # fmt: skip
+    return np.asarray(vt_fps, dtype=np.float64) / np.sqrt(d.GAMMA_AIR * d.R_AIR * temp)
 
 
 def scaler_ranges(name: str) -> tuple[Array, Array]:
@@ -189,12 +215,15 @@ def compute_features(
     dn, de = x[..., 9] - x0[..., 9], x[..., 10] - x0[..., 10]
     c0, s0 = np.cos(x0[..., 5]), np.sin(x0[..., 5])
     pos = [c0 * dn + s0 * de, -s0 * dn + c0 * de, x[..., 11] - x0[..., 11]]
-    if name in ("dcm24", "dcm20"):
+    if name in ("dcm24", "dcm20", "dcm21"):
         dcm = attitude_dcm(x[..., 3], x[..., 4], dpsi).reshape(*dpsi.shape, 9)
         head = np.stack([x[..., 0], x[..., 1], x[..., 2]], axis=-1)
         tail = np.stack([x[..., 6], x[..., 7], x[..., 8], *pos], axis=-1)
         if name == "dcm20":
             return np.concatenate([head, dcm, tail, an, t], axis=-1)
+        if name == "dcm21":
+            mach = mach_number(x[..., 0], x[..., 11])[..., None]
+            return np.concatenate([head, dcm, tail, an, mach, t], axis=-1)
         return np.concatenate([head, dcm, tail, an, u, t], axis=-1)
     cols = [
         x[..., 0],
