@@ -161,7 +161,7 @@ def test_variant_f_runs_the_limit_dagger_loop_on_the_target(source: Path, tmp_pa
     # two demonstrations and the round's run: the three runs the retraining's split needs
     cfg = TransferConfig(target="f16", n_demos=2, epochs=1, eval_grids=("heldout72",),
                          eval_every=36, variants=("a", "f"), dagger_grid="600@10000",
-                         loop_iterations=1, loop_epochs=1)  # fmt: skip
+                         loop_iterations=1, loop_epochs=1, loop_lr=2e-4)  # fmt: skip
     res = run_transfer(source, out, cfg)
     rows = {r["variant"]: r for r in res.rows}
     loop = out / "variant-f" / "loop"
@@ -174,6 +174,9 @@ def test_variant_f_runs_the_limit_dagger_loop_on_the_target(source: Path, tmp_pa
     assert rows["f"]["heldout72_runs"] == 2 and rows["f"]["heldout72_expert_success"] == 2
     dagger = json.loads((loop / "dagger.json").read_text())
     assert dagger["aircraft"] == "f16" and dagger["config"]["train_grid"] == "600@10000"
+    assert dagger["config"]["lr"] == 2e-4  # --loop-lr, not variant a's 1e-5
+    assert rows["f"]["lr"] == (2e-4 if chosen == 1 else 1e-5), chosen
+    assert chosen == 1
     assert dagger["config"]["eval_grids"] == ["600@10000"]  # the held-out grid is never flown
     ck = load_checkpoint(out / "variant-f" / "checkpoints" / "best.pt")
     assert ck.context["aircraft"] == "f16" and ck.training["variant"] == "f"
@@ -182,6 +185,8 @@ def test_variant_f_runs_the_limit_dagger_loop_on_the_target(source: Path, tmp_pa
         TransferConfig(variants=("f",), dagger_grid="heldout72")
     with pytest.raises(TransferError, match="loop_epochs must be an integer >= 1"):
         TransferConfig(variants=("f",), loop_epochs=0)
+    with pytest.raises(TransferError, match="loop_lr must be a finite number > 0"):
+        TransferConfig(variants=("f",), loop_lr=0.0)
 
 
 def test_the_target_expert_keeps_the_sources_load_factor_limit() -> None:

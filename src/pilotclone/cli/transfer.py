@@ -59,6 +59,10 @@ def transfer(
     loop_epochs: Annotated[
         int, typer.Option(help="Variant f: epochs of each retraining (closed-loop choice).")
     ] = 10,
+    loop_lr: Annotated[
+        float | None,
+        typer.Option(help="Variant f: learning rate of each retraining (default: --lr)."),
+    ] = None,
     figures: Annotated[bool, typer.Option(help="Write the thesis' Figs. 4.2-4.7.")] = True,
     xcg: Xcg = 0.35,
     seed: Seed = 0,
@@ -85,6 +89,7 @@ def transfer(
         dagger_grid=dagger_grid,
         loop_iterations=loop_iterations,
         loop_epochs=loop_epochs,
+        loop_lr=loop_lr,
     )
     res = run_transfer(policy, out, cfg, progress=None if as_json else typer.echo)
     if figures and "a" in cfg.variants:

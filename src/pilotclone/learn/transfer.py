@@ -138,6 +138,9 @@ class TransferConfig:
     #: variant f: the loop's iterations and each retraining's epochs (the loop's defaults)
     loop_iterations: int = 1
     loop_epochs: int = 10
+    #: variant f: each retraining's learning rate (None: variant a's, ``lr``). Measured
+    #: (docs/transfer.md): 1e-5 is the better rate on JSBSim's F-16, 1e-3 on the A4
+    loop_lr: float | None = None
 
     def __post_init__(self) -> None:
         if self.points is None and not (isinstance(self.n_demos, int) and self.n_demos >= 1):
@@ -149,6 +152,8 @@ class TransferConfig:
                 raise TransferError(f"{name} must be an integer >= 1, got {v!r}")
         if not (self.lr > 0 and self.scratch_lr > 0):
             raise TransferError(f"learning rates must be > 0, got {self.lr}, {self.scratch_lr}")
+        if self.loop_lr is not None and not 0.0 < self.loop_lr < float("inf"):
+            raise TransferError(f"loop_lr must be a finite number > 0, got {self.loop_lr}")
         if self.scaling not in SCALINGS:
             raise UnknownNameError("scaling", self.scaling, SCALINGS)
         bad = [v for v in self.variants if v not in VARIANTS]
@@ -612,6 +617,7 @@ def _dagger_loop(
         iterations=cfg.loop_iterations,
         limit_dps=cfg.dagger_limit_dps,
         max_epochs=cfg.loop_epochs,
+        lr=cfg.loop_lr,
         train_grid=cfg.dagger_grid,
         eval_grids=(cfg.dagger_grid,),
         seed=cfg.seed,
