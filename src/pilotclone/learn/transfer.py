@@ -139,7 +139,8 @@ class TransferConfig:
     loop_iterations: int = 1
     loop_epochs: int = 10
     #: variant f: each retraining's learning rate (None: variant a's, ``lr``). Measured
-    #: (docs/transfer.md): 1e-5 is the better rate on JSBSim's F-16, 1e-3 on the A4
+    #: (docs/transfer.md): on JSBSim's F-16 1e-5 is better over one or two iterations and
+    #: 1e-3 about equal after four to six; the A4 flies only at 1e-3 (three or four iterations)
     loop_lr: float | None = None
 
     def __post_init__(self) -> None:
