@@ -167,16 +167,16 @@ def test_variant_f_runs_the_limit_dagger_loop_on_the_target(source: Path, tmp_pa
     loop = out / "variant-f" / "loop"
     summary = json.loads((loop / "summary.json").read_text())
     assert [r["iteration"] for r in summary] == [0, 1]
-    chosen = json.loads((loop / "final.json").read_text())["iteration"]
-    labels = summary[1]["labels_aggregated"] if chosen == 1 else 0
-    assert summary[1]["labels_aggregated"] > 0  # the untrained pilot hands over to the expert
+    # the loop keeps its one iteration (better on the loop's grid than the transferred pilot)
+    assert json.loads((loop / "final.json").read_text())["iteration"] == 1
+    labels = summary[1]["labels_aggregated"]
+    assert labels > 0  # the untrained pilot hands over to the expert
     assert rows["f"]["expert_labels"] == labels and rows["f"]["target_samples"] == 2 * 705 + labels
     assert rows["f"]["heldout72_runs"] == 2 and rows["f"]["heldout72_expert_success"] == 2
     dagger = json.loads((loop / "dagger.json").read_text())
     assert dagger["aircraft"] == "f16" and dagger["config"]["train_grid"] == "600@10000"
     assert dagger["config"]["lr"] == 2e-4  # --loop-lr, not variant a's 1e-5
-    assert rows["f"]["lr"] == (2e-4 if chosen == 1 else 1e-5), chosen
-    assert chosen == 1
+    assert rows["f"]["lr"] == 2e-4
     assert dagger["config"]["eval_grids"] == ["600@10000"]  # the held-out grid is never flown
     ck = load_checkpoint(out / "variant-f" / "checkpoints" / "best.pt")
     assert ck.context["aircraft"] == "f16" and ck.training["variant"] == "f"

@@ -169,19 +169,12 @@ def attitude_dcm(phi: Array, theta: Array, psi: Array) -> Array:
 
 def mach_number(vt_fps: Array, altitude_ft: Array) -> Array:
     """Flight Mach number at true airspeed ``vt_fps`` and altitude ``altitude_ft`` (any
-    matching shapes): the speed of sound of Stevens & Lewis' air-data subroutine ADC
-    (*Aircraft Control and Simulation*, Appendix A), a temperature
-    of 519 (1 - 0.703e-5 h) deg R below 35,000 ft and 390 deg R above, gamma 1.4,
-    R = 1716.3 ft lbf / (slug deg R); the constants are those of the native F-16
-    (``pilotclone.aircraft.f16.data``)."""
-    from pilotclone.aircraft.f16 import data as d
+    broadcastable shapes): the air data of Stevens & Lewis' subroutine ADC (*Aircraft Control
+    and Simulation*, Appendix A), which the native F-16 flies with
+    (:func:`pilotclone.aircraft.f16.model.air_data`)."""
+    from pilotclone.aircraft.f16.model import air_data
 
-    h = np.asarray(altitude_ft, dtype=np.float64)
-    temp = np.where(
-        h < d.TROPOPAUSE_FT, d.T0_RANKINE * (1.0 - d.TEMP_LAPSE_PER_FT * h),
-        d.T_STRATOSPHERE_RANKINE,
-    )  # fmt: skip
-    return np.asarray(vt_fps, dtype=np.float64) / np.sqrt(d.GAMMA_AIR * d.R_AIR * temp)
+    return air_data(vt_fps, altitude_ft)[0]
 
 
 def scaler_ranges(name: str) -> tuple[Array, Array]:

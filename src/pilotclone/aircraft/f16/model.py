@@ -46,6 +46,17 @@ def _wind(gust: Array, b: int) -> Array:
     return g
 
 
+def air_data(speed_fps: Array, altitude_ft: Array) -> tuple[Array, Array]:
+    """Mach number and dynamic pressure (lbf/ft^2) of Stevens & Lewis' subroutine ADC
+    (:func:`pilotclone.aircraft.f16.kernel.atmosphere`), arrays of the broadcast shape."""
+    vt, h = np.broadcast_arrays(np.asarray(speed_fps, float), np.asarray(altitude_ft, float))
+    mach, qbar = np.empty(vt.size), np.empty(vt.size)
+    k.atmosphere_batch(
+        np.ascontiguousarray(vt.ravel()), np.ascontiguousarray(h.ravel()), mach, qbar
+    )
+    return mach.reshape(vt.shape), qbar.reshape(vt.shape)
+
+
 class F16:
     """Batched F-16: ``derivatives`` for the model-based controller, ``step`` for simulation.
 
@@ -232,12 +243,7 @@ class F16:
 
     def air_data(self, speed_fps: Array, altitude_ft: Array) -> tuple[Array, Array]:
         """Mach number and dynamic pressure (lbf/ft^2), arrays of the broadcast shape."""
-        vt, h = np.broadcast_arrays(np.asarray(speed_fps, float), np.asarray(altitude_ft, float))
-        mach, qbar = np.empty(vt.size), np.empty(vt.size)
-        k.atmosphere_batch(
-            np.ascontiguousarray(vt.ravel()), np.ascontiguousarray(h.ravel()), mach, qbar
-        )
-        return mach.reshape(vt.shape), qbar.reshape(vt.shape)
+        return air_data(speed_fps, altitude_ft)
 
     def check_trim_request(self, speed_fps: float, altitude_ft: float) -> None:
         """Raise :class:`TrimError` naming the valid range if the point is outside the data."""
