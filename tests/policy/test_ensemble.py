@@ -204,3 +204,52 @@ def test_cli_writes_and_evaluate_flies_the_ensemble(files: list[Path], tmp_path:
     r = runner.invoke(app, ["ensemble", str(files[0]), "--out", str(tmp_path / "x.pt")])
     assert r.exit_code == 2 and "needs 2 to 32 policies, got 1" in r.output
     assert not (tmp_path / "x.pt").exists()
+
+
+def _loop(root: Path, seeds: list[int], *, rows: list[int] | None = None) -> Path:
+    """A DAgger loop folder as `pilotclone dagger` lays it out: one member per iteration."""
+    root.mkdir()
+    (root / "dagger.json").write_text("{}")
+    for k, s in enumerate(seeds, start=1):
+        save_checkpoint(_member(s), root / f"iter-{k}" / "train" / "checkpoints" / "best.pt")
+    its = [0, *range(1, len(seeds) + 1)] if rows is None else rows
+    (root / "summary.json").write_text(json.dumps([{"iteration": k} for k in its]))
+    return root
+
+
+def test_a_loops_iterations_fly_as_one(files: list[Path], tmp_path: Path) -> None:
+    from pilotclone.policy.ensemble import loop_iterations
+
+    loop = _loop(tmp_path / "loop", [4, 5, 6])
+    assert [p.parts[-4] for p in loop_iterations(loop)] == ["iter-1", "iter-2", "iter-3"]
+    r = runner.invoke(
+        app, ["ensemble", str(loop), str(files[0]), "--iterations", "--out",
+              str(tmp_path / "snap.pt"), "--json"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert strict_loads(r.stdout)["members"] == 4
+    w = _windows(5)
+    mean = np.mean([_act(_member(s), w) for s in (4, 5, 6, 1)], axis=0)
+    np.testing.assert_allclose(_act(load_checkpoint(tmp_path / "snap.pt"), w), mean, atol=1e-6)
+    # an iteration not yet in summary.json (an interrupted retraining) is not a member
+    part = _loop(tmp_path / "part", [4, 5, 6], rows=[0, 1, 2])
+    assert len(loop_iterations(part)) == 2
+
+
+def test_iterations_of_what_is_not_a_complete_loop_are_refused(
+    files: list[Path], tmp_path: Path
+) -> None:
+    from pilotclone.policy.ensemble import loop_iterations
+
+    with pytest.raises(EnsembleError, match="not a DAgger loop folder"):
+        loop_iterations(tmp_path)
+    with pytest.raises(EnsembleError, match="needs at least one DAgger loop folder"):
+        write_ensemble(files, tmp_path / "e.pt", iterations=True)
+    empty = _loop(tmp_path / "empty", [], rows=[0])
+    with pytest.raises(EnsembleError, match="no complete iteration"):
+        loop_iterations(empty)
+    gone = _loop(tmp_path / "gone", [4, 5])
+    (gone / "iter-2" / "train" / "checkpoints" / "best.pt").unlink()
+    with pytest.raises(EnsembleError, match=r"iteration 2 is listed in summary\.json but"):
+        write_ensemble([gone], tmp_path / "e.pt", iterations=True)
+    assert not (tmp_path / "e.pt").exists()

@@ -44,6 +44,14 @@ def ensemble(
         ),
     ],
     out: Annotated[Path, typer.Option(help="Checkpoint file to write.")],
+    iterations: Annotated[
+        bool,
+        typer.Option(
+            "--iterations",
+            help="Every DAgger loop folder given contributes the policy of each iteration it "
+            "completed (iter-1 ... iter-N), not only its kept one: a snapshot ensemble.",
+        ),
+    ] = False,
     as_json: AsJson = False,
 ) -> None:
     """Combine learned pilots into one that flies the mean of their commands.
@@ -55,7 +63,7 @@ def ensemble(
     """
     from pilotclone.policy.ensemble import describe, write_ensemble
 
-    ens = write_ensemble(policies, out)
+    ens = write_ensemble(policies, out, iterations=iterations)
     d = {"out": str(out), **describe(ens)}
     if as_json:
         typer.echo(strictjson.dumps(d))

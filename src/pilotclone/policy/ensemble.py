@@ -24,10 +24,19 @@ one's error; on the Split-S the margin is small (the verdict's 9 g is 0.5 g abov
 8.5-g protection) and the single Limit-DAgger pilots fail mostly there (README, "The learned
 pilot flies"). The members' provenance (file, its sha256, seed) is recorded in the
 checkpoint's ``training["ensemble"]``.
+
+**Snapshot ensembles** (``pilotclone ensemble LOOP --iterations``): a DAgger loop folder
+contributes the policy of every iteration it completed (``iter-1`` ... ``iter-N``, each its
+retraining's kept epoch), not only the one the loop kept (:func:`loop_iterations`). The
+iterations of one loop err differently too (each retraining moves the network by a learning
+rate's worth), and their mean needs no second loop: on ``jsbsim:f16:surface`` a DAgger
+loop's three iterations fly more held-out runs as one than any of them alone
+(docs/transfer.md, "DAgger after the limit loop").
 """
 
 from __future__ import annotations
 
+import json
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -124,11 +133,51 @@ def combine(
     )
 
 
-def write_ensemble(policies: Sequence[str | Path], out: str | Path) -> PolicyCheckpoint:
+def loop_iterations(loop: str | Path) -> list[Path]:
+    """The policies of every iteration the DAgger loop in ``loop`` completed, in order: the
+    ``iter-K/train/checkpoints/best.pt`` of each row K >= 1 of its ``summary.json`` (an
+    iteration is complete once its row is written). A clear error for a folder that is not a
+    DAgger loop, a loop with no complete iteration, or a listed iteration without its file."""
+    loop = Path(loop)
+    if not (loop / "dagger.json").is_file():
+        raise EnsembleError(
+            f"{loop}: not a DAgger loop folder (no dagger.json); --iterations takes the folders "
+            "`pilotclone dagger --out` wrote"
+        )
+    try:
+        rows = json.loads((loop / "summary.json").read_text())
+        its = sorted({int(r["iteration"]) for r in rows if int(r["iteration"]) >= 1})
+    except FileNotFoundError:
+        its = []
+    except (OSError, ValueError, TypeError, KeyError) as e:
+        raise EnsembleError(f"{loop}/summary.json: unreadable ({e})") from e
+    if not its:
+        raise EnsembleError(f"{loop}: a DAgger loop with no complete iteration")
+    files = [loop / f"iter-{k}" / "train" / "checkpoints" / "best.pt" for k in its]
+    for k, f in zip(its, files, strict=True):
+        if not f.is_file():
+            raise EnsembleError(
+                f"{loop}: iteration {k} is listed in summary.json but {f} is missing"
+            )
+    return files
+
+
+def write_ensemble(
+    policies: Sequence[str | Path], out: str | Path, *, iterations: bool = False
+) -> PolicyCheckpoint:
     """Combine the checkpoints (files or training/DAgger run folders) ``policies`` into one
     checkpoint at ``out`` (written atomically; an existing file is replaced only once the new
-    one is complete). Returns the ensemble."""
+    one is complete). With ``iterations`` every DAgger loop folder among them contributes all
+    its iterations' policies (:func:`loop_iterations`), a snapshot ensemble. Returns the
+    ensemble."""
     out = Path(out)
+    if iterations:
+        loops = {str(p) for p in policies if (Path(p) / "dagger.json").is_file()}
+        if not loops:
+            raise EnsembleError(
+                "--iterations needs at least one DAgger loop folder among the policies"
+            )
+        policies = [f for p in policies for f in (loop_iterations(p) if str(p) in loops else [p])]
     if out.suffix.lower() == ".onnx":
         raise EnsembleError(f"{out}: an ensemble is written as a checkpoint; export it after")
     files = [checkpoint_file(p) for p in policies]
