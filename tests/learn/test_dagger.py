@@ -201,8 +201,9 @@ def test_offset_starts_keep_the_trim_runs_and_perturb_the_copies_seeded() -> Non
 def test_offsets_are_validated() -> None:
     with pytest.raises(DaggerError, match=r"offsets must be an integer 0\.\.16"):
         DaggerConfig(offsets=-1)
-    with pytest.raises(DaggerError, match="guided gate reference"):
-        DaggerConfig(offsets=1, reference="same-time")
+    for ref in ("same-time", "nearest"):
+        with pytest.raises(DaggerError, match=f"guided gate reference: the {ref} reference"):
+            DaggerConfig(offsets=1, reference=ref)
 
 
 def test_the_envelope_guard_band_is_configured_and_validated() -> None:

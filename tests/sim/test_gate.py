@@ -109,8 +109,10 @@ def test_bad_gates_are_refused() -> None:
         GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, hand_back=1.5)
     with pytest.raises(GateError, match="same-time"):
         GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, reference="same-time")
-    with pytest.raises(KeyError, match="guided"):
+    with pytest.raises(GateError, match="the nearest reference needs the expert's flight"):
         GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, reference="nearest")
+    with pytest.raises(KeyError, match="guided"):
+        GatedPilot(StuckPilot((0, 0, 0)), ex, 10.0, reference="closest")
 
 
 class EnvelopeRecorder(Recorder):
@@ -255,3 +257,40 @@ def test_recovery_limit_applies_from_the_recovery_phase_on() -> None:
     assert ((err[t + 1, b] > 10.0) & (err[t + 1, b] <= 26.0)).all()
     with pytest.raises(GateError, match="recovery_limit_dps"):
         GatedPilot(StuckPilot((0, 0, 0)), strict.expert, 26.0, recovery_limit_dps=0.0)
+
+
+@pytest.mark.jsbsim
+def test_the_nearest_reference_does_not_hand_over_an_expert_whose_ailerons_saturate(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """JSBSim's F-16 at 600 ft/s rolls at 70-90 deg/s with its ailerons pinned, where the guided
+    ideal response asks 150: the guided gate hands the expert itself over, the nearest one
+    (the nearer of that and the expert's own flight) does not, and still catches a stuck
+    stick."""
+    pytest.importorskip("jsbsim")
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.control.identify import identify_schedule
+    from pilotclone.control.indi import INDIRateController
+
+    jsb = get_aircraft("jsbsim:f16:surface", cache_dir=tmp_path_factory.mktemp("jsbsim-cache"))
+    sched = identify_schedule(jsb, (500.0, 700.0), (15000.0, 20000.0))
+    trims = jsb.trim_batch([600.0], [20000.0])
+
+    def expert() -> ExpertPilot:
+        return ExpertPilot(INDIRateController(jsb, sched), SplitS())
+
+    n = 200  # 8 s: level, the roll and the start of the pull
+    own = rollout(jsb, expert(), trims, maneuver="split-s", n_samples=n)
+    errors = {}
+    for ref in ("guided", "nearest"):
+        gate = Recorder(expert(), expert(), 26.0, reference=ref, expert_flight=own)
+        rollout(jsb, gate, trims, maneuver="split-s", n_samples=n)
+        errors[ref] = np.array(gate.errors)[:, 0]
+        assert gate.hand_overs[0] == (1 if ref == "guided" else 0), ref
+    assert errors["guided"].max() > 60.0  # measured: 83 deg/s, the ailerons at -21.5 deg
+    assert errors["nearest"].max() < 1.0  # the expert is its own flight
+    assert np.all(errors["nearest"] <= errors["guided"] + 1e-9)
+    stuck = Recorder(StuckPilot((0.0, 5.0, 0.0)), expert(), 26.0, reference="nearest",
+                     expert_flight=own)  # fmt: skip
+    traj = rollout(jsb, stuck, trims, maneuver="split-s", n_samples=n)
+    assert stuck.hand_overs[0] >= 1 and (traj.pilot[0] == EXPERT).any()

@@ -85,9 +85,14 @@ def dagger(
     hand_back: Annotated[
         float, typer.Option(help="Hand back below this fraction of the threshold (0: never).")
     ] = 0.3,
-    reference: Annotated[str, typer.Option(help="Gate reference: guided or same-time.")] = (
-        "guided"
-    ),
+    reference: Annotated[
+        str,
+        typer.Option(
+            help="Gate reference: guided, same-time or nearest (the nearer of the two: for "
+            "aircraft whose surfaces saturate, where the expert itself falls behind the "
+            "guided ideal response)."
+        ),
+    ] = "guided",
     envelope_guard: Annotated[
         bool,
         typer.Option(help="The gate also hands over outside the load-factor / alpha band."),

@@ -165,10 +165,11 @@ class DaggerConfig:
             raise DaggerError(f"limit_dps must be positive, got {self.limit_dps}")
         if not (isinstance(self.offsets, int) and 0 <= self.offsets <= 16):
             raise DaggerError(f"offsets must be an integer 0..16, got {self.offsets!r}")
-        if self.offsets and self.reference == "same-time":
+        if self.offsets and self.reference != "guided":
             raise DaggerError(
-                "offsets need the guided gate reference: the same-time reference is the "
-                "expert's flight from the trim point itself, which an offset start is not"
+                f"offsets need the guided gate reference: the {self.reference} reference "
+                "holds the expert's flight from the trim point itself, which an offset start "
+                "is not"
             )
         if self.round_disturbance not in ("none", *ROUND_DISTURBANCES):
             raise UnknownNameError(

@@ -21,6 +21,16 @@ error is ``||(p, q, r) - (p, q, r)_ref||`` in deg/s against one of two reference
 * ``"same-time"`` (the thesis' choice): the expert's body rates at the same time of its own
   flight from the same trim point. A learned pilot that is a little late in a fast roll reads
   as far off, so this hands over earlier and more often.
+* ``"nearest"``: the nearer of the two (the same-time reference with the same timing
+  tolerance). The guided reference's ideal response assumes the surfaces can deliver it; where
+  they saturate, the expert itself falls behind it. On ``jsbsim:f16:surface`` the ailerons
+  pin at their -21.5 deg limit in the slow rolls and the aircraft rolls at 70-90 deg/s against
+  the ideal 150: flown as its own "learned" pilot over ``thesis56``, the INDI expert reads
+  79-83 deg/s of guided error at 600 ft/s and more than 26 deg/s in 24 of the 56 runs (every
+  run at 600-700 ft/s), so the guided gate hands over a pilot that flies exactly as the
+  expert. The expert's own flight from the same point shows what the surfaces deliver; a
+  learned pilot is judged by whichever reference it is nearer, so it is handed over only
+  when it is far from both the ideal response and the expert's actual flight.
 
 The learned pilot flies while the error is at most ``limit_dps x margin``; above it the expert
 takes over. Control goes back when the error falls below ``hand_back x limit_dps x margin``
@@ -61,7 +71,7 @@ from pilotclone.sim.expert import ExpertPilot
 from pilotclone.sim.pilot import Pilot
 from pilotclone.sim.trajectory import Trajectory
 
-REFERENCES = ("guided", "same-time")
+REFERENCES = ("guided", "same-time", "nearest")
 #: the expert's phase index (maneuvers.split_s.PHASES) from which the recovery limit applies
 RECOVERY_PHASE = PHASES.index("recovery")
 LEARNER, EXPERT = 0, 1
@@ -134,8 +144,8 @@ class GatedPilot:
             hand_back = None  # 0: never hand back
         if hand_back is not None and not 0.0 < hand_back < 1.0:
             raise GateError(f"hand_back must be in [0, 1) or None, got {hand_back}")
-        if reference == "same-time" and expert_flight is None:
-            raise GateError("the same-time reference needs the expert's flight (expert_flight)")
+        if reference != "guided" and expert_flight is None:
+            raise GateError(f"the {reference} reference needs the expert's flight (expert_flight)")
         self.learner, self.expert = learner, expert
         self.limit_dps, self.margin, self.hand_back = float(limit_dps), float(margin), hand_back
         self.reference = reference
@@ -198,22 +208,30 @@ class GatedPilot:
         self._label = np.full((b, 4), np.nan)
         self._i = 0
 
-    def _reference(self, x: Array) -> Array:
-        if self.reference == "same-time":
-            ef = self.expert_flight
-            i = min(self._i, ef.n_samples - 1)
-            return ef.states[:, i, 6:9]
-        return self._history
+    def _flown(self) -> Array:
+        """The expert's own rates from the same trim points over the last ``lag_tolerance_s``
+        of its flight (the nearest: the same-time reference of ``"nearest"``)."""
+        ef = self.expert_flight
+        i = min(self._i, ef.n_samples - 1)
+        return np.moveaxis(ef.states[:, max(i - self._n_lag, 0) : i + 1, 6:9], 1, 0)
+
+    def _error_dps(self, x: Array) -> Array:
+        with np.errstate(invalid="ignore"):
+            if self.reference == "same-time":
+                ef = self.expert_flight
+                ref = ef.states[:, min(self._i, ef.n_samples - 1), 6:9]
+                return np.degrees(np.linalg.norm(x[:, 6:9] - ref, axis=1))
+            # the nearest of the recent ideal responses (timing tolerance)
+            err = np.degrees(np.linalg.norm(x[None, :, 6:9] - self._history, axis=2).min(axis=0))
+            if self.reference == "nearest":
+                flown = np.linalg.norm(x[None, :, 6:9] - self._flown(), axis=2).min(axis=0)
+                err = np.fmin(err, np.degrees(flown))
+        return err
 
     def act(self, t: float, x: Array, u: Array) -> Array:
         cmd_expert = self.expert.act(t, x, u)
         cmd_learner = self.learner.act(t, x, u)
-        ref = self._reference(x)
-        with np.errstate(invalid="ignore"):
-            if ref.ndim == 2:
-                err = np.degrees(np.linalg.norm(x[:, 6:9] - ref, axis=1))
-            else:  # the nearest of the recent ideal responses (timing tolerance)
-                err = np.degrees(np.linalg.norm(x[None, :, 6:9] - ref, axis=2).min(axis=0))
+        err = self._error_dps(x)
         err = np.where(np.isfinite(err), err, np.inf)
         self.error_dps = err
         learner = self.flying == LEARNER
