@@ -152,7 +152,7 @@ class DaggerSection:
                            low_open=True)  # fmt: skip
     hand_back: float = option(0.3, "hand back below this fraction of the threshold (0: never)",
                               low=0.0, high=1.0, high_open=True)  # fmt: skip
-    reference: str = option("guided", "gate reference", choices=("guided", "same-time"))
+    reference: str = option("guided", "gate reference", choices=("guided", "same-time", "nearest"))
     envelope_guard: bool = option(True, "the gate also hands over outside the g / alpha band")
     guard_max_g: float = option(8.7, "envelope guard: the expert takes over above this load "
                                 "factor, g", low=1.0, high=12.0, low_open=True)  # fmt: skip
