@@ -29,9 +29,9 @@ checkpoint's ``training["ensemble"]``.
 contributes the policy of every iteration it completed (``iter-1`` ... ``iter-N``, each its
 retraining's kept epoch), not only the one the loop kept (:func:`loop_iterations`). The
 iterations of one loop err differently too (each retraining moves the network by a learning
-rate's worth), and their mean needs no second loop: on ``jsbsim:f16:surface`` a DAgger
-loop's three iterations fly more held-out runs as one than any of them alone
-(docs/transfer.md, "DAgger after the limit loop").
+rate's worth), and their mean needs no second loop: on ``jsbsim:f16:surface`` the three
+iterations of each of three DAgger loops fly 72/72 held-out runs as one, where alone they fly
+53-72 (docs/transfer.md, "DAgger after the limit loop").
 """
 
 from __future__ import annotations

@@ -210,7 +210,7 @@ class GatedPilot:
 
     def _flown(self) -> Array:
         """The expert's own rates from the same trim points over the last ``lag_tolerance_s``
-        of its flight (the nearest: the same-time reference of ``"nearest"``)."""
+        of its flight, newest last (``"nearest"`` takes the closest of them)."""
         ef = self.expert_flight
         i = min(self._i, ef.n_samples - 1)
         return np.moveaxis(ef.states[:, max(i - self._n_lag, 0) : i + 1, 6:9], 1, 0)
