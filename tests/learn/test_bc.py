@@ -104,7 +104,7 @@ def test_the_limit_weight_weighs_the_elevator_above_the_load_factor(small_demos:
 
     from pilotclone.data.features import feature_names
     from pilotclone.data.windows import ACTUATORS, MinMaxScaler, load_runs
-    from pilotclone.learn.bc import WindowSet, _losses, evaluate_windows
+    from pilotclone.learn.bc import WindowSet, batch_errors, batch_loss, evaluate_windows
     from pilotclone.policy.model import CompositeLSTMAutoencoder
 
     cfg = dataclasses.replace(CFG, feature_set="dcm20", limit_weight=3.0, limit_weight_from_g=2.0)
@@ -125,7 +125,8 @@ def test_the_limit_weight_weighs_the_elevator_above_the_load_factor(small_demos:
     model = CompositeLSTMAutoencoder(runs.features.shape[-1], cfg)
     idx = torch.arange(len(ws))
     x, y = ws.batch(idx)
-    loss, per_act, recon = _losses(model, x, y, cfg.recon_weight, ws.weights_of(idx))
+    loss, per_act, _ = batch_loss(model, ws, cfg, x, idx, None)
+    _, recon, _ = batch_errors(model, ws, x, idx, None)
     with torch.no_grad():
         sq = ((model(x)[0] - y) ** 2).double().numpy()
     fit = sq.mean(axis=0)

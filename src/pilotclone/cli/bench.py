@@ -51,6 +51,26 @@ def bench_executors(
 
 
 @user_errors()
+def bench_train(
+    data: Annotated[
+        Path | None,
+        typer.Option(help="Demonstration run folder (default: thesis56 flown into a temp dir)."),
+    ] = None,
+    features: Annotated[str, typer.Option(help="Feature set.")] = "dcm20",
+    batches: Annotated[int, typer.Option(help="Measured batches per row (tcn: 4x).")] = 30,
+    as_json: AsJson = False,
+) -> None:
+    """Training speed of each network (windows/s, s/epoch, forward/backward split), 1 and 2
+    threads, on thesis56 and on an aggregate of a loop's size, with ratios to lstm-ae."""
+    from pilotclone.bench.train import format_train_benchmark, run_train_benchmark
+
+    if batches < 1:
+        raise ValueError(f"--batches must be an integer >= 1, got {batches}")
+    r = run_train_benchmark(data, feature_set=features, batches_per_measure=batches)
+    typer.echo(strictjson.dumps(r.as_dict(), indent=2) if as_json else format_train_benchmark(r))
+
+
+@user_errors()
 def bench_policy(
     policy: PolicyBench = None,
     full: Annotated[bool, typer.Option(help="Train to early stop (minutes).")] = False,

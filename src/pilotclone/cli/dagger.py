@@ -125,6 +125,17 @@ def dagger(
             "for a transferred pilot)."
         ),
     ] = None,
+    window_budget: Annotated[
+        int | None,
+        typer.Option(
+            help="Windows each retraining epoch draws from the aggregate (default: every "
+            "window)."
+        ),
+    ] = None,
+    newest_weight: Annotated[
+        float,
+        typer.Option(help="Draw weight of the newest round's windows (1: all alike); 1..1000."),
+    ] = 1.0,
     select: Annotated[
         str,
         typer.Option(
@@ -206,6 +217,8 @@ def dagger(
         round_disturbance=turbulence,
         max_epochs=epochs,
         lr=lr,
+        window_budget=window_budget,
+        newest_weight=newest_weight,
         select=select,
         warm_start=not from_scratch,
         seed=seed,

@@ -17,13 +17,28 @@ def train(
     data: DemosRun,
     out: OutTrain,
     features: Features = "thesis18",
+    network: Annotated[
+        str,
+        typer.Option(
+            help="Network: lstm-ae (the thesis' composite LSTM autoencoder) or tcn (causal "
+            "temporal convolution over the window, trained on chunks of windows)."
+        ),
+    ] = "lstm-ae",
     window: Annotated[int, typer.Option(help="Window length, samples.")] = 50,
-    hidden: Annotated[int, typer.Option(help="Encoder LSTM units.")] = 64,
+    hidden: Annotated[int, typer.Option(help="Encoder LSTM units (tcn: channels).")] = 64,
     pred_layers: Annotated[int, typer.Option(help="Prediction-branch LSTM layers.")] = 2,
     max_epochs: Annotated[int, typer.Option(help="Epoch limit.")] = 40,
     patience: Annotated[int, typer.Option(help="Early-stopping patience, epochs.")] = 6,
     batch_size: Annotated[int, typer.Option(help="Windows per batch.")] = 256,
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-3,
+    recon_weight: Annotated[
+        float,
+        typer.Option(
+            help="lstm-ae: weight of the reconstruction loss (0: the decoder is not trained "
+            "nor run, about 2.5x cheaper)."
+        ),
+    ] = 0.1,
+    chunk: Annotated[int, typer.Option(help="tcn: consecutive windows per training chunk.")] = 64,
     seed: Seed = 0,
     include_failed: Annotated[
         bool, typer.Option(help="Train on runs the expert failed too.")
@@ -47,6 +62,7 @@ def train(
 
     manifest = load_manifest(data)
     cfg = PolicyConfig(
+        network=network,
         feature_set=features,
         window=window,
         hidden=hidden,
@@ -55,6 +71,8 @@ def train(
         patience=patience,
         batch_size=batch_size,
         lr=lr,
+        chunk=chunk,
+        recon_weight=recon_weight,
         seed=seed,
         include_failed=include_failed,
         limit_weight=limit_weight,

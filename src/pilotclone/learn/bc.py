@@ -59,7 +59,7 @@ from pilotclone.policy.checkpoint import (
     save_checkpoint,
 )
 from pilotclone.policy.context import demos_context
-from pilotclone.policy.model import CompositeLSTMAutoencoder, PolicyConfig
+from pilotclone.policy.model import CompositeLSTMAutoencoder, PolicyConfig, build_model
 
 
 class TrainingError(PilotcloneError, ValueError):
@@ -77,6 +77,8 @@ class WindowSet:
     window: int
     #: per-target loss weights (N, 4), or None: every target weighs the same
     weights: torch.Tensor | None = None
+    #: the round of each target's run (N,): -1 the demonstrations, 0.. the DAgger rounds
+    rounds: torch.Tensor | None = None
 
     @classmethod
     def build(
@@ -99,7 +101,9 @@ class WindowSet:
                 an > config.limit_weight_from_g
             )
             weights = torch.from_numpy(w)
-        return cls(data, starts, targets, window, weights)
+        t = runs.features.shape[1]
+        rounds = torch.from_numpy(np.repeat(runs.rounds[:, None], t, axis=1)[runs.mask])
+        return cls(data, starts, targets, window, weights, rounds.to(torch.int64))
 
     def __len__(self) -> int:
         return int(self.starts.numel())
@@ -111,29 +115,130 @@ class WindowSet:
     def weights_of(self, idx: torch.Tensor) -> torch.Tensor | None:
         return None if self.weights is None else self.weights[idx]
 
+    def draw_weights(self, newest: float) -> torch.Tensor:
+        """Each target's weight (N,) float64 when an epoch draws a budget of windows: the
+        targets of the newest DAgger round ``newest``, every other 1."""
+        w = torch.ones(len(self), dtype=torch.float64)
+        if self.rounds is not None and len(self) and newest != 1.0:
+            top = int(self.rounds.max())
+            if top >= 0:
+                w[self.rounds == top] = newest
+        return w
 
-def _losses(
-    model: CompositeLSTMAutoencoder,
-    x: torch.Tensor,
-    y: torch.Tensor,
-    w: float,
-    weights: torch.Tensor | None = None,
-):
-    """The loss (per-actuator MSE, weighted by ``weights`` (N, 4) where given, plus ``w`` x
-    the reconstruction MSE), the unweighted per-actuator MSE and the reconstruction MSE."""
-    sq, recon = _errors(model, x, y)
-    per_act = sq.mean(dim=0)
-    fit = per_act if weights is None else (weights * sq).sum(dim=0) / weights.sum(dim=0)
-    return fit.mean() + w * recon, per_act, recon
+    # --- chunks of consecutive windows (networks that share computation across windows) ---
+
+    def _extended(self, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The data with ``length`` zero rows in front and ``length + window`` behind, and
+        for every row of it the index of the target whose window starts there (-1: none)."""
+        key = ("_ext", length)
+        cached = getattr(self, "_ext_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        n, f = self.data.shape
+        data = torch.zeros((n + 2 * length + self.window, f), dtype=self.data.dtype)
+        data[length : length + n] = self.data
+        tid = torch.full((data.shape[0],), -1, dtype=torch.int64)
+        tid[self.starts + length] = torch.arange(len(self))
+        self._ext_cache = (key, data, tid)
+        return data, tid
+
+    def chunk_batch(self, begins: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rows (B, length + W - 1, F) of the chunks that begin at ``begins`` (B,), and the
+        target index of each of their ``length`` windows (B, length), -1 where a window is
+        no target (a sample outside the mask, a padding row, the next run's start)."""
+        data, tid = self._extended(length)
+        rows = begins[:, None] + length + torch.arange(length + self.window - 1)[None, :]
+        return data[rows], tid[rows[:, :length]]
 
 
 def _errors(
-    model: CompositeLSTMAutoencoder, x: torch.Tensor, y: torch.Tensor
+    model: CompositeLSTMAutoencoder, x: torch.Tensor, y: torch.Tensor, recon: bool = True
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The squared prediction errors (N, 4) and the reconstruction MSE (of the window
-    reversed) of a batch."""
+    reversed) of a batch; without ``recon`` the decoder is not run (its MSE is 0)."""
+    if not recon:
+        return (model.act(x) - y) ** 2, torch.zeros(())
     pred, rec = model(x)
     return (pred - y) ** 2, ((rec - torch.flip(x, dims=[1])) ** 2).mean()
+
+
+def shares_windows(model) -> bool:
+    """Whether ``model`` computes many consecutive windows at once (``sequence``): it is
+    then trained and evaluated on chunks of windows, not on windows one by one."""
+    return hasattr(model, "sequence")
+
+
+def batches(
+    model, ws: WindowSet, cfg: PolicyConfig, gen: torch.Generator | None, size: int | None = None
+):
+    """The batches of one pass over ``ws``: ``(x, idx, tid)``. Windowed networks get windows
+    x (B, W, F) with their target indices ``idx`` (B,) and ``tid`` None; networks that share
+    windows get chunks x (B, chunk + W - 1, F), ``tid`` (B, chunk) (-1: no target) and
+    ``idx`` None. Shuffled (and, for chunks, at a random phase) with ``gen``; in order
+    without. ``size``: windows per batch (default ``cfg.batch_size``)."""
+    size = size or cfg.batch_size
+    budget = cfg.epoch_windows if gen is not None else None
+    if shares_windows(model):
+        length = cfg.chunk
+        phase = 0 if gen is None else int(torch.randint(length, (1,), generator=gen))
+        chunk_of = torch.div(ws.starts - phase + length, length, rounding_mode="floor")
+        ids, inv = torch.unique(chunk_of, return_inverse=True)
+        begins = ids * length + phase - length  # boundaries at phase + k * length
+        if budget is not None:
+            # chunks drawn by their targets' summed draw weight: about ``budget`` windows
+            sums = torch.zeros(len(ids), dtype=torch.float64)
+            sums.index_add_(0, inv, ws.draw_weights(cfg.newest_weight))
+            n = min(len(ids), max(1, round(budget * len(ids) / len(ws))))
+            begins = begins[torch.multinomial(sums, n, replacement=False, generator=gen)]
+        elif gen is not None:
+            begins = begins[torch.randperm(len(begins), generator=gen)]
+        per = max(1, size // length)
+        for s in range(0, len(begins), per):
+            x, tid = ws.chunk_batch(begins[s : s + per], length)
+            yield x, None, tid
+        return
+    if gen is None:
+        order = torch.arange(len(ws))
+    elif budget is not None:
+        w = ws.draw_weights(cfg.newest_weight)
+        order = torch.multinomial(w, min(budget, len(ws)), replacement=False, generator=gen)
+    else:
+        order = torch.randperm(len(ws), generator=gen)
+    for s in range(0, len(order), size):
+        idx = order[s : s + size]
+        x, _ = ws.batch(idx)
+        yield x, idx, None
+
+
+def batch_errors(
+    model,
+    ws: WindowSet,
+    x: torch.Tensor,
+    idx: torch.Tensor | None,
+    tid: torch.Tensor | None,
+    recon: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Squared prediction errors (N, 4) of a batch of :func:`batches`, its reconstruction
+    MSE (0 for a network without a decoder, or without ``recon``: the decoder is then not
+    run) and the N targets' indices."""
+    if tid is None:
+        sq, recon = _errors(model, x, ws.targets[idx], recon)
+        return sq, recon, idx
+    pred = model.sequence(x)
+    m = tid >= 0
+    idx = tid[m]
+    return (pred[m] - ws.targets[idx]) ** 2, torch.zeros(()), idx
+
+
+def batch_loss(model, ws: WindowSet, cfg: PolicyConfig, x, idx, tid):
+    """The training loss of a batch (the per-actuator MSE, weighted by the targets' weights
+    where the set has them, plus ``recon_weight`` x the reconstruction MSE), the unweighted
+    per-actuator MSE and the number of targets."""
+    sq, recon, idx = batch_errors(model, ws, x, idx, tid, cfg.recon_weight > 0)
+    per_act = sq.mean(dim=0)
+    weights = ws.weights_of(idx)
+    fit = per_act if weights is None else (weights * sq).sum(dim=0) / weights.sum(dim=0)
+    return fit.mean() + cfg.recon_weight * recon, per_act, len(idx)
 
 
 def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: PolicyConfig) -> dict:
@@ -144,10 +249,12 @@ def evaluate_windows(model: CompositeLSTMAutoencoder, ws: WindowSet, cfg: Policy
     wsum = torch.zeros(4, dtype=torch.float64)
     rec_tot, n = 0.0, 0
     with torch.no_grad():
-        for s in range(0, len(ws), 2048):
-            idx = torch.arange(s, min(s + 2048, len(ws)))
-            x, y = ws.batch(idx)
-            sq, recon = _errors(model, x, y)
+        for x, idx, tid in batches(
+            model, ws, cfg, None, size=8192 if shares_windows(model) else 2048
+        ):
+            sq, recon, idx = batch_errors(model, ws, x, idx, tid, cfg.recon_weight > 0)
+            if len(idx) == 0:
+                continue
             sq = sq.double()
             wt = ws.weights_of(idx)
             wt = torch.ones_like(sq) if wt is None else wt.double()
@@ -243,7 +350,7 @@ def train(
     data_hash = content_hash([Path(data_dir) / "demos" / "demos.parquet", *map(Path, rounds)])
 
     torch.manual_seed(config.seed)
-    model = CompositeLSTMAutoencoder(runs.features.shape[-1], config)
+    model = build_model(runs.features.shape[-1], config)
     if init is not None:
         model.load_state_dict(init.state_dict)
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -350,18 +457,17 @@ def train(
             break
         t0 = time.perf_counter()
         model.train()
-        perm = torch.randperm(len(ws_tr), generator=gen)
         tot = torch.zeros(4, dtype=torch.float64)
         n = 0
-        for s in range(0, len(perm), config.batch_size):
-            idx = perm[s : s + config.batch_size]
-            x, y = ws_tr.batch(idx)
-            loss, per_act, _ = _losses(model, x, y, config.recon_weight, ws_tr.weights_of(idx))
+        for x, idx, tid in batches(model, ws_tr, config, gen):
+            loss, per_act, k = batch_loss(model, ws_tr, config, x, idx, tid)
+            if k == 0:
+                continue
             opt.zero_grad()
             loss.backward()
             opt.step()
-            tot += per_act.detach().double() * len(idx)
-            n += len(idx)
+            tot += per_act.detach().double() * k
+            n += k
         epoch += 1
         done_this_call += 1
         val = evaluate_windows(model, ws_va, config)
@@ -474,7 +580,15 @@ def _check_init(init: PolicyCheckpoint, config: PolicyConfig) -> None:
             "continues one network; warm-start from one of its members"
         )
     a, b = init.config.to_dict(), config.to_dict()
-    keys = ("feature_set", "window", "hidden", "encoder_layers", "pred_hidden", "pred_layers")
+    keys = (
+        "network",
+        "feature_set",
+        "window",
+        "hidden",
+        "encoder_layers",
+        "pred_hidden",
+        "pred_layers",
+    )
     diff = {k: (a.get(k), b.get(k)) for k in keys if a.get(k) != b.get(k)}
     if diff:
         raise TrainingError(

@@ -140,6 +140,11 @@ class DaggerConfig:
     #: training budget of each retraining (a warm start needs fewer epochs than BC)
     max_epochs: int = 10
     patience: int = 4
+    #: windows each retraining epoch draws from the aggregate (None: every window, the
+    #: thesis); seeded, recorded in the retraining's config
+    window_budget: int | None = None
+    #: the newest round's draw weight against the older rounds' and the demonstrations' 1
+    newest_weight: float = 1.0
     #: which epoch of a retraining is kept: ``closed-loop`` (the pure learned pilot's success
     #: on the training grid, flown after every epoch) or ``validation`` (the lowest MSE)
     select: str = "closed-loop"
@@ -183,6 +188,15 @@ class DaggerConfig:
             ) from None
         if self.limit_weight is not None and not 0.0 <= self.limit_weight < float("inf"):
             raise DaggerError(f"limit_weight must be a finite number >= 0, got {self.limit_weight}")
+        if self.window_budget is not None and not (
+            isinstance(self.window_budget, int) and self.window_budget >= 1
+        ):
+            raise DaggerError(
+                f"window_budget must be an integer >= 1 (windows per retraining epoch), or unset "
+                f"for every window, got {self.window_budget!r}"
+            )
+        if not 1.0 <= self.newest_weight <= 1000.0:
+            raise DaggerError(f"newest_weight must lie in [1, 1000], got {self.newest_weight}")
         if self.lr is not None and not 0.0 < self.lr < float("inf"):
             raise DaggerError(f"lr must be a finite number > 0, got {self.lr}")
         if not (self.margin > 0 and self.lead_in_s >= 0 and self.dart_noise >= 0):
@@ -583,6 +597,8 @@ def run_dagger(
             limit_weight=(
                 current.config.limit_weight if cfg.limit_weight is None else cfg.limit_weight
             ),
+            epoch_windows=cfg.window_budget,
+            newest_weight=cfg.newest_weight,
             # closed-loop selection flies every epoch: no early stop on the validation loss,
             # which does not rank closed-loop flights (it stopped a measured retraining at
             # epoch 6 of 10, its best flight at epoch 2)

@@ -75,10 +75,10 @@ from pilotclone.data.features import feature_names, scaler_ranges
 from pilotclone.data.files import json_default
 from pilotclone.data.windows import ACTUATORS, MinMaxScaler, Runs, load_runs
 from pilotclone.errors import PilotcloneError, UnknownNameError
-from pilotclone.learn.bc import WindowSet, _losses
+from pilotclone.learn.bc import WindowSet, batch_loss, batches, shares_windows
 from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint, save_checkpoint
 from pilotclone.policy.context import check_flight_context, context_of, flight_context
-from pilotclone.policy.model import CompositeLSTMAutoencoder
+from pilotclone.policy.model import CompositeLSTMAutoencoder, build_model
 
 if TYPE_CHECKING:
     from pilotclone.aircraft.base import Aircraft, TrimPoint
@@ -293,6 +293,23 @@ def _open_head(model: CompositeLSTMAutoencoder, h: torch.Tensor) -> torch.Tensor
     return torch.cat([torch.sigmoid(raw[:, :1]), torch.tanh(raw[:, 1:])], dim=1)
 
 
+def _fine_tune_batches(model, ws: WindowSet, cfg, gen: torch.Generator, h_all):
+    """``(loss, per-actuator MSE, windows)`` of each batch of one epoch: on the frozen
+    layers' outputs ``h_all`` where given (the autoencoder's transfer), else on the
+    network's own batches (:func:`~pilotclone.learn.bc.batches`)."""
+    if h_all is not None:
+        perm = torch.randperm(len(ws), generator=gen)
+        for s in range(0, len(perm), cfg.batch_size):
+            idx = perm[s : s + cfg.batch_size]
+            per_act = ((_open_head(model, h_all[idx]) - ws.targets[idx]) ** 2).mean(dim=0)
+            yield per_act.mean(), per_act, len(idx)
+        return
+    for x, idx, tid in batches(model, ws, cfg, gen):
+        loss, per_act, k = batch_loss(model, ws, cfg, x, idx, tid)
+        if k:
+            yield loss, per_act, k
+
+
 def fine_tune(
     init: PolicyCheckpoint | None,
     runs: Runs,
@@ -322,15 +339,18 @@ def fine_tune(
     sc = scaler if scaler is not None else base.scaler
     t0 = time.perf_counter()
     torch.manual_seed(seed)
-    model = CompositeLSTMAutoencoder(runs.features.shape[-1], cfg)
+    model = build_model(runs.features.shape[-1], cfg)
     if mode != "scratch":
         model.load_state_dict(init.state_dict)  # type: ignore[union-attr]
     ws = WindowSet.build(runs, sc, cfg.window)
     if len(ws) == 0:
         raise TransferError("no training window in the target demonstrations")
+    chunked = shares_windows(model)
+    h_all = None
     if mode == "transfer":
         params = model.trainable_for_transfer()
-        h_all = _prefix_outputs(model, ws)
+        # the frozen layers' outputs once (a chunked network trains on its chunks instead)
+        h_all = None if chunked else _prefix_outputs(model, ws)
     else:
         params = list(model.parameters())
     names = [n for n, p in model.named_parameters() if any(p is q for q in params)]
@@ -340,21 +360,12 @@ def fine_tune(
     model.train()
     for epoch in range(1, epochs + 1):
         te = time.perf_counter()
-        perm = torch.randperm(len(ws), generator=gen)
         tot = torch.zeros(4, dtype=torch.float64)
-        for s in range(0, len(perm), batch_size):
-            idx = perm[s : s + batch_size]
-            if mode == "transfer":
-                y = ws.targets[idx]
-                per_act = ((_open_head(model, h_all[idx]) - y) ** 2).mean(dim=0)
-                loss = per_act.mean()
-            else:
-                x, y = ws.batch(idx)
-                loss, per_act, _ = _losses(model, x, y, cfg.recon_weight)
+        for loss, per_act, k in _fine_tune_batches(model, ws, cfg, gen, h_all):
             opt.zero_grad()
             loss.backward()
             opt.step()
-            tot += per_act.detach().double() * len(idx)
+            tot += per_act.detach().double() * k
         mse = (tot / len(ws)).tolist()
         rec = {
             "epoch": epoch,

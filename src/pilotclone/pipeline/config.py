@@ -123,6 +123,11 @@ class TrainSection:
     include_failed: bool = option(False, "train on runs the expert failed too")
     limit_weight: float = option(0.0, "extra elevator loss weight on samples above 8 g",
                                  low=0.0, high=1000.0)  # fmt: skip
+    network: str = option("lstm-ae", "network: the thesis' composite LSTM autoencoder or the "
+                          "causal temporal convolution", choices=("lstm-ae", "tcn"))  # fmt: skip
+    chunk: int = option(64, "tcn: consecutive windows per training chunk", low=1, high=705)
+    recon_weight: float = option(0.1, "lstm-ae: reconstruction loss weight (0: no decoder "
+                                 "pass)", low=0.0, high=1000.0)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -173,6 +178,10 @@ class DaggerSection:
                              choices=("none", "turbulence-light", "turbulence-moderate",
                                       "turbulence-severe"))  # fmt: skip
     epochs: int = option(10, "epoch limit of each retraining", low=1, high=100_000)
+    window_budget: int = option(0, "windows each retraining epoch draws from the aggregate "
+                                "(0: every window)", low=0, high=100_000_000)  # fmt: skip
+    newest_weight: float = option(1.0, "draw weight of the newest round's windows", low=1.0,
+                                  high=1000.0)  # fmt: skip
     select: str = option("closed-loop", "epoch kept from each retraining",
                          choices=("closed-loop", "validation"))  # fmt: skip
     from_scratch: bool = option(False, "retrain from scratch instead of a warm start")

@@ -126,6 +126,7 @@ def policy_config(ctx: StageContext) -> Any:
 
     t = ctx.config.train
     return PolicyConfig(
+        network=t.network,
         feature_set=t.features,
         window=t.window,
         hidden=t.hidden,
@@ -137,6 +138,8 @@ def policy_config(ctx: StageContext) -> Any:
         seed=t.seed,
         include_failed=t.include_failed,
         limit_weight=t.limit_weight,
+        chunk=t.chunk,
+        recon_weight=t.recon_weight,
     )
 
 
@@ -225,6 +228,8 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
         offsets=d.offsets,
         round_disturbance=d.turbulence,
         max_epochs=d.epochs,
+        window_budget=d.window_budget or None,  # 0: every window
+        newest_weight=d.newest_weight,
         select=d.select,
         warm_start=not d.from_scratch,
         train_grid=d.train_grid,

@@ -62,7 +62,7 @@ from pilotclone.data.features import FEATURE_SETS
 from pilotclone.data.files import SCHEMA_VERSION as DATA_SCHEMA_VERSION
 from pilotclone.data.windows import MinMaxScaler
 from pilotclone.errors import PilotcloneError
-from pilotclone.policy.model import PolicyConfig, build_model
+from pilotclone.policy.model import NETWORKS, PolicyConfig, build_model, network_of
 
 FORMAT_VERSION = 2
 """Version of the on-disk checkpoint format; version 1 was a pickle (``torch.save``)."""
@@ -533,10 +533,18 @@ def load_checkpoint(path: str | Path, *, feature_set: str | None = None) -> Poli
             f"{config.feature_set!r} is {list(current) if current else 'unknown'}"
         )
     members = blob.get("members", 1)
+    held = network_of(blob["state_dict"])
+    if held is not None and held != config.network:
+        raise CheckpointError(
+            f"{where}: holds the weights of network {held!r} but its config says "
+            f"{config.network!r}; the file is damaged or was edited (networks: "
+            f"{', '.join(NETWORKS)})"
+        )
     try:
         build_model(len(feats), config, members).load_state_dict(blob["state_dict"])
     except RuntimeError as e:
-        raise CheckpointError(f"{where}: the weights do not fit the config ({e})") from None
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{where}: the weights do not fit the config ({first})") from None
     _check_content(Path(where), meta, data)
     return PolicyCheckpoint(
         config=config,

@@ -9,7 +9,17 @@ learning trains only the last LSTM of the prediction branch and the head
 (``trainable_for_transfer``).
 
 The prediction branch runs one step, not W: at run time the cost per control step is the
-encoder's W steps alone (see ``benchmarks/bench_policy.py``).
+encoder's W steps alone.
+
+:class:`CausalTCN` (``network = "tcn"``) is the second network behind the same interface: a
+stack of dilated causal convolutions (kernel 2, residual; Bai, Kolter & Koltun 2018, "An
+Empirical Evaluation of Generic Convolutional and Recurrent Networks for Sequence Modeling")
+whose receptive field is exactly the window W, followed by a pointwise dense head. On a window
+(B, W, F) it emits the commands of the window's newest sample, as the autoencoder does; on a
+longer stretch of one run (B, L + W - 1, F) it emits the commands of all L windows ending in
+it at once (:meth:`CausalTCN.sequence`), every sample computed once instead of once per
+window. That is what makes its training cheap: ``learn.bc`` trains it on chunks of
+consecutive windows. It has no reconstruction branch (``recon_weight`` does not apply).
 
 :class:`PolicyEnsemble` flies several such networks trained on the same features, window and
 scaling (e.g. independent Limit-DAgger loops of different seeds) as one: its commands are the
@@ -24,14 +34,27 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+import numpy as np
 import torch
 from torch import nn
+
+#: The networks a policy can be (``PolicyConfig.network``).
+NETWORKS = ("lstm-ae", "tcn")
 
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    """Sizes and training options of the learned pilot (validated on construction)."""
+    """Sizes and training options of the learned pilot (validated on construction).
 
+    ``network``: ``lstm-ae`` (the thesis' composite LSTM autoencoder: ``hidden`` x
+    ``encoder_layers`` encoder, ``pred_layers`` x ``pred_hidden`` prediction LSTM cells) or
+    ``tcn`` (:class:`CausalTCN`: ``hidden`` channels, ``pred_layers`` x ``pred_hidden`` dense
+    head; ``encoder_layers`` and ``recon_weight`` unused). ``chunk``: windows per training
+    chunk of the ``tcn`` (consecutive windows of one run computed together); a batch holds
+    about ``batch_size`` windows.
+    """
+
+    network: str = "lstm-ae"
     feature_set: str = "thesis18"
     window: int = 50
     hidden: int = 64
@@ -51,8 +74,19 @@ class PolicyConfig:
     #: large load-factor error (0: every sample weighs the same, the thesis)
     limit_weight: float = 0.0
     limit_weight_from_g: float = 8.0
+    chunk: int = 64
+    #: windows drawn for each epoch from the training set (None: every window once, the
+    #: thesis); drawn without replacement, seeded, the newest round's weighing ``newest_weight``
+    #: times the others'
+    epoch_windows: int | None = None
+    newest_weight: float = 1.0
 
     def __post_init__(self) -> None:
+        if self.network not in NETWORKS:
+            raise ValueError(
+                f"PolicyConfig.network: unknown network {self.network!r}; valid: "
+                + ", ".join(NETWORKS)
+            )
         for name in (
             "window",
             "hidden",
@@ -62,10 +96,22 @@ class PolicyConfig:
             "batch_size",
             "max_epochs",
             "patience",
+            "chunk",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ValueError(f"PolicyConfig.{name} must be an integer >= 1, got {v!r}")
+        if self.epoch_windows is not None and not (
+            isinstance(self.epoch_windows, int) and self.epoch_windows >= 1
+        ):
+            raise ValueError(
+                "PolicyConfig.epoch_windows (the window budget of an epoch) must be an integer "
+                f">= 1, or None for every window, got {self.epoch_windows!r}"
+            )
+        if not (1.0 <= self.newest_weight <= 1000.0):
+            raise ValueError(
+                f"PolicyConfig.newest_weight must lie in [1, 1000], got {self.newest_weight}"
+            )
         if not self.recon_weight >= 0 or not self.lr > 0:
             raise ValueError("PolicyConfig: recon_weight must be >= 0 and lr > 0")
         if not (0.0 <= self.limit_weight < float("inf")):
@@ -141,6 +187,159 @@ class CompositeLSTMAutoencoder(nn.Module):
         return keep
 
 
+
+_ACT = nn.functional.elu
+
+
+def tcn_dilations(window: int) -> tuple[int, ...]:
+    """Dilations of kernel-2 causal convolutions whose receptive field is exactly ``window``
+    samples: doubling (1, 2, 4, ...) while they fit, the remainder last (50: 1, 2, 4, 8, 16,
+    18); ``1 + sum(dilations) == window``."""
+    out, left, d = [], window - 1, 1
+    while left > 0:
+        step = min(d, left)
+        out.append(step)
+        left -= step
+        d *= 2
+    return tuple(out)
+
+
+class CausalTCN(nn.Module):
+    """Dilated causal convolutions over the window, receptive field exactly ``window``.
+
+    Input features (B, T, F) with T >= W; :meth:`sequence` gives the normalised commands
+    (B, T - W + 1, 4) of every window of W consecutive samples in it (output j: the window
+    ending at sample j + W - 1); :meth:`act` those of the newest window (B, 4). Each residual
+    block is ``h[t] + mix(elu(conv_d(h)[t]))`` with ``conv_d`` a kernel-2 convolution of
+    dilation d over samples t - d and t (no padding: the sequence shortens by d per block).
+    """
+
+    def __init__(self, n_features: int, config: PolicyConfig) -> None:
+        super().__init__()
+        c = config
+        self.n_features = n_features
+        self.window = c.window
+        self.dilations = tcn_dilations(c.window)
+        self.inp = nn.Conv1d(n_features, c.hidden, 1)
+        self.convs = nn.ModuleList(
+            nn.Conv1d(c.hidden, c.hidden, 2, dilation=d) for d in self.dilations
+        )
+        self.mixes = nn.ModuleList(nn.Conv1d(c.hidden, c.hidden, 1) for _ in self.dilations)
+        sizes = [c.hidden] + [c.pred_hidden] * c.pred_layers
+        self.dense = nn.ModuleList(
+            nn.Conv1d(sizes[i], sizes[i + 1], 1) for i in range(c.pred_layers)
+        )
+        self.head = nn.Conv1d(c.pred_hidden if c.pred_layers else c.hidden, 4, 1)
+
+    def _trunk(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.inp(x.transpose(1, 2))
+        for d, conv, mix in zip(self.dilations, self.convs, self.mixes):
+            h = h[..., d:] + mix(_ACT(conv(h)))
+        for layer in self.dense:
+            h = _ACT(layer(h))
+        return h
+
+    def sequence(self, x: torch.Tensor) -> torch.Tensor:
+        """Commands (B, T - W + 1, 4) of every window in x (B, T, F)."""
+        raw = self.head(self._trunk(x)).transpose(1, 2)
+        return torch.cat([torch.sigmoid(raw[..., :1]), torch.tanh(raw[..., 1:])], dim=-1)
+
+    def act(self, x: torch.Tensor) -> torch.Tensor:
+        """Commands (B, 4) of the newest window of x (B, T >= W, F): what flies."""
+        return self.sequence(x[:, -self.window :])[:, -1]
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Commands (B, 4) and an empty reconstruction (B, 0, F): no decoder."""
+        return self.act(x), x[:, :0]
+
+    def stream(self, window: torch.Tensor) -> TCNStream:
+        """A step-wise evaluator started from the windows (B, W, F): see :class:`TCNStream`."""
+        return TCNStream(self, window)
+
+    def flying_parameters(self) -> list[nn.Parameter]:
+        return list(self.parameters())
+
+    def trainable_for_transfer(self) -> list[nn.Parameter]:
+        """Freeze all but the last residual block and the dense head; return those."""
+        for p in self.parameters():
+            p.requires_grad_(False)
+        keep = [
+            *self.convs[-1].parameters(),
+            *self.mixes[-1].parameters(),
+            *self.dense.parameters(),
+            *self.head.parameters(),
+        ]
+        for p in keep:
+            p.requires_grad_(True)
+        return keep
+
+
+class TCNStream:
+    """:class:`CausalTCN` one sample at a time, in numpy float32: each residual block keeps
+    the inputs of its last ``d`` samples (a ring buffer), so a step computes one output per
+    block instead of the whole window again; :meth:`commands` equals ``net.act`` on the
+    window of the last W samples pushed (to float32 rounding). Started from the windows
+    (B, W, F) the pilot holds at reset."""
+
+    def __init__(self, net: CausalTCN, window: torch.Tensor) -> None:
+        def np32(t: torch.Tensor) -> np.ndarray:
+            return t.detach().numpy().astype(np.float32, copy=True)
+
+        self._w_in, self._b_in = np32(net.inp.weight[..., 0]).T, np32(net.inp.bias)
+        self._taps = [
+            (
+                np32(conv.weight[..., 0]).T,
+                np32(conv.weight[..., 1]).T,
+                np32(conv.bias),
+                np32(mix.weight[..., 0]).T,
+                np32(mix.bias),
+            )
+            for conv, mix in zip(net.convs, net.mixes)
+        ]
+        self._dense = [(np32(d.weight[..., 0]).T, np32(d.bias)) for d in net.dense]
+        self._head_w, self._head_b = np32(net.head.weight[..., 0]).T, np32(net.head.bias)
+        with torch.inference_mode():
+            h = net.inp(window.transpose(1, 2))
+            self.bufs: list[np.ndarray] = []
+            for d, conv, mix in zip(net.dilations, net.convs, net.mixes):
+                self.bufs.append(np32(h[..., -d:].permute(2, 0, 1)))  # (d, B, C), oldest first
+                h = h[..., d:] + mix(_ACT(conv(h)))
+            self.ptr = [0] * len(self.bufs)
+            self._out = self._head(np32(h[..., -1]))
+
+    @staticmethod
+    def _elu(x: np.ndarray) -> np.ndarray:
+        return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+
+    def _head(self, h: np.ndarray) -> np.ndarray:
+        for w, b in self._dense:
+            h = self._elu(h @ w + b)
+        raw = h @ self._head_w + self._head_b
+        raw[:, 0] = 0.5 * (1.0 + np.tanh(0.5 * raw[:, 0]))  # the sigmoid, without overflow
+        raw[:, 1:] = np.tanh(raw[:, 1:])
+        return raw
+
+    def push(self, features: np.ndarray) -> None:
+        """Advance by one sample: the scaled features (B, F) float32 of the newest sample
+        (a departed aircraft's saturated features give saturated or NaN commands, quietly)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._step(features)
+
+    def _step(self, features: np.ndarray) -> None:
+        h = features @ self._w_in + self._b_in
+        for i, (w_old, w_new, b, w_mix, b_mix) in enumerate(self._taps):
+            buf, p = self.bufs[i], self.ptr[i]
+            y = self._elu(buf[p] @ w_old + h @ w_new + b)
+            buf[p] = h  # the oldest input (t - d) read, this sample's stored in its place
+            self.ptr[i] = (p + 1) % buf.shape[0]
+            h = h + y @ w_mix + b_mix
+        self._out = self._head(h)
+
+    def commands(self) -> np.ndarray:
+        """Normalised commands (B, 4) float32 of the newest window."""
+        return self._out
+
+
 class PolicyEnsemble(nn.Module):
     """``members`` composite LSTM autoencoders of one config flown as one pilot: the commands
     (and the reconstruction) are the members' means. Weights are named ``members.I.NAME``."""
@@ -151,9 +350,7 @@ class PolicyEnsemble(nn.Module):
             raise ValueError(f"an ensemble needs an integer >= 2 members, got {members!r}")
         self.n_features = n_features
         self.window = config.window
-        self.members = nn.ModuleList(
-            CompositeLSTMAutoencoder(n_features, config) for _ in range(members)
-        )
+        self.members = nn.ModuleList(_network(n_features, config) for _ in range(members))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         outs = [m(x) for m in self.members]
@@ -172,5 +369,21 @@ class PolicyEnsemble(nn.Module):
 def build_model(n_features: int, config: PolicyConfig, members: int = 1) -> nn.Module:
     """One network (``members == 1``) or an ensemble of ``members`` networks."""
     if members == 1:
-        return CompositeLSTMAutoencoder(n_features, config)
+        return _network(n_features, config)
     return PolicyEnsemble(n_features, config, members)
+
+
+def network_of(state_dict: dict[str, torch.Tensor]) -> str | None:
+    """Which network's weights ``state_dict`` holds (one network or an ensemble's), by the
+    names of its first layer; None when it is neither."""
+    names = {k.split(".", 2)[2] if k.startswith("members.") else k for k in state_dict}
+    if any(n.startswith("encoder.") for n in names):
+        return "lstm-ae"
+    if any(n.startswith("inp.") for n in names):
+        return "tcn"
+    return None
+
+
+def _network(n_features: int, config: PolicyConfig) -> nn.Module:
+    cls = {"lstm-ae": CompositeLSTMAutoencoder, "tcn": CausalTCN}[config.network]
+    return cls(n_features, config)

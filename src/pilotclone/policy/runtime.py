@@ -166,6 +166,23 @@ class PolicyPilot(WindowedPilot):
         self.ckpt = ckpt
         self.model = ckpt.build()
         self.threads = threads
+        #: a network that runs one sample at a time (``stream``) is stepped incrementally
+        self._stream = None
+
+    def reset(self, trims: list[TrimPoint]) -> None:
+        super().reset(trims)
+        if hasattr(self.model, "stream"):
+            self._set_threads()
+            self._stream = self.model.stream(torch.from_numpy(self._buf))
+
+    def observe(self, t: float, x: Array, u: Array, an: Array) -> None:
+        super().observe(t, x, u, an)
+        if self._stream is not None:
+            self._stream.push(self._buf[:, -1])
+
+    def _set_threads(self) -> None:
+        if self.threads is not None and torch.get_num_threads() != self.threads:
+            torch.set_num_threads(self.threads)
 
     @classmethod
     def for_aircraft(cls, ckpt: PolicyCheckpoint, aircraft, **kwargs) -> PolicyPilot:
@@ -176,8 +193,9 @@ class PolicyPilot(WindowedPilot):
         )
 
     def _infer(self, windows: np.ndarray) -> Array:
-        if self.threads is not None and torch.get_num_threads() != self.threads:
-            torch.set_num_threads(self.threads)
+        if self._stream is not None and windows is self._buf:
+            return self._stream.commands()
+        self._set_threads()
         with torch.inference_mode():
             y = self.model.act(torch.from_numpy(windows))
         return y.numpy()
