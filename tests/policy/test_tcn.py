@@ -197,7 +197,7 @@ def test_window_budget_errors() -> None:
     from pilotclone.learn.dagger import DaggerConfig, DaggerError
 
     for bad in (0, -5):
-        with pytest.raises(ValueError, match="epoch_windows .* must be an integer >= 1"):
+        with pytest.raises(ValueError, match=r"epoch_windows .* must be an integer >= 1"):
             PolicyConfig(epoch_windows=bad)
         with pytest.raises(DaggerError, match="window_budget must be an integer >= 1"):
             DaggerConfig(window_budget=bad)

@@ -128,8 +128,7 @@ def dagger(
     window_budget: Annotated[
         int | None,
         typer.Option(
-            help="Windows each retraining epoch draws from the aggregate (default: every "
-            "window)."
+            help="Windows each retraining epoch draws from the aggregate (default: every window)."
         ),
     ] = None,
     newest_weight: Annotated[

@@ -187,7 +187,8 @@ class CompositeLSTMAutoencoder(nn.Module):
         return keep
 
 
-
+#: the TCN's activation (docs/networks.md: elu is as cheap as relu on this CPU, tanh and gelu
+#: are not)
 _ACT = nn.functional.elu
 
 
