@@ -43,6 +43,8 @@ bench: $(RUN_STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/ruff format --check src tests benchmarks examples
+	# the layers of docs/architecture.md and no module cycles (pyproject.toml, [tool.importlinter])
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) runs

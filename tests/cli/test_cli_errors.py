@@ -166,3 +166,37 @@ def test_every_command_uses_the_handler() -> None:
     for name, callback in cmds.items():
         # user_errors() used as a decorator wraps the command (functools.wraps)
         assert hasattr(callback, "__wrapped__"), f"{name} is not wrapped by user_errors()"
+
+
+def test_unknown_network_and_a_window_budget_of_zero(small_demos: Path, tmp_path: Path) -> None:
+    r = runner.invoke(
+        app, ["train", "--data", str(small_demos), "--out", str(tmp_path / "t"), "--network", "gru"]
+    )
+    _one_line_error(r, "error: PolicyConfig.network: unknown network 'gru'; valid: lstm-ae, tcn\n")
+    assert not (tmp_path / "t").exists()
+    for bad in ("0", "-3"):
+        r = runner.invoke(
+            app,
+            ["dagger", "--policy", str(tmp_path / "p"), "--demos", str(small_demos), "--out",
+             str(tmp_path / "d"), "--limit", "26", "--window-budget", bad],
+        )  # fmt: skip
+        _one_line_error(
+            r,
+            "error: window_budget must be an integer >= 1 (windows per retraining epoch), or "
+            f"unset for every window, got {bad}\n",
+        )
+        assert not (tmp_path / "d").exists()
+
+
+def test_a_window_longer_than_the_runs_is_refused_before_writing(
+    small_demos: Path, tmp_path: Path
+) -> None:
+    """``train --window 100000`` died after 42 s on a 72 GB allocation, leaving config.json."""
+    r = runner.invoke(
+        app,
+        ["train", "--data", str(small_demos), "--out", str(tmp_path / "t"), "--window", "100000"],
+    )
+    _one_line_error(
+        r, "error: window 100000 samples is longer than the runs (705 samples); valid: 1..705\n"
+    )
+    assert not (tmp_path / "t").exists()

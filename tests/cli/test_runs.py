@@ -64,3 +64,24 @@ def test_fly_expert_one_point() -> None:
     assert (res.runs[0]["speed_fps"], res.runs[0]["altitude_ft"]) == (700.0, 15000.0)
     assert res.table.num_rows == res.spec.n_samples
     assert calls == [(1, 1)]
+
+
+def test_a_grid_with_speeds_and_altitudes_is_refused(tmp_path: Path) -> None:
+    """``demos --grid heldout72 --speeds 700 --altitudes 15000`` flew one run, silently."""
+    msg = "--grid heldout72 and --speeds/--altitudes name two sets of trim points; give one"
+    with pytest.raises(GridSpecError, match=msg):
+        resolve_points("heldout72", "700", "15000")
+    with pytest.raises(GridSpecError, match="name two sets"):
+        resolve_points("thesis56", "700", None)
+    from typer.testing import CliRunner
+
+    from pilotclone.cli import app
+
+    r = CliRunner().invoke(
+        app, ["demos", "--out", str(tmp_path / "d"), "--grid", "heldout72", "--speeds", "700",
+              "--altitudes", "15000"],
+    )  # fmt: skip
+    # a GridSpecError reads as click's bad option value (tests/cli/test_cli_errors.py)
+    assert r.exit_code == 2 and "Invalid value: --grid heldout72" in r.output
+    assert "Traceback" not in r.output
+    assert not (tmp_path / "d").exists()

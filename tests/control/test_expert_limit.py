@@ -13,17 +13,17 @@ import pytest
 
 from pilotclone.aircraft import F16
 from pilotclone.data.demos import DemoSpec, generate_demos
-from pilotclone.data.expert_demos import (
-    ExpertDemosError,
+from pilotclone.errors import UnknownNameError
+from pilotclone.evaluate.closed_loop import expert_reference, reference_expert
+from pilotclone.learn.critical import CriticalErrorFileError, read_critical_error
+from pilotclone.pipeline.config import ConfigError, DemosSection
+from pilotclone.sim.experts import (
+    ExpertError,
     check_expert,
     expert_controller,
     expert_kind,
     parse_expert,
 )
-from pilotclone.errors import UnknownNameError
-from pilotclone.evaluate.closed_loop import expert_reference, reference_expert
-from pilotclone.learn.critical import CriticalErrorFileError, read_critical_error
-from pilotclone.pipeline.config import ConfigError, DemosSection
 
 
 def test_names_are_canonical_and_the_default_limit_is_dropped() -> None:
@@ -40,12 +40,12 @@ def test_names_are_canonical_and_the_default_limit_is_dropped() -> None:
     ("name", "error", "says"),
     [
         ("pid", UnknownNameError, "unknown expert 'pid'; valid: ndi, indi"),
-        ("ndi:maxg=8", ExpertDemosError, "unknown option 'maxg=8'; an expert is written NAME"),
-        ("ndi:max-g=", ExpertDemosError, "max-g must be a number of g, got ''"),
-        ("ndi:max-g=lots", ExpertDemosError, "max-g must be a number of g, got 'lots'"),
-        ("ndi:max-g=9.5", ExpertDemosError, "max-g 9.5 is outside 2..9 g"),
-        ("ndi:max-g=1", ExpertDemosError, "max-g 1 is outside 2..9 g"),
-        ("ndi:max-g=nan", ExpertDemosError, "outside 2..9 g"),
+        ("ndi:maxg=8", ExpertError, "unknown option 'maxg=8'; an expert is written NAME"),
+        ("ndi:max-g=", ExpertError, "max-g must be a number of g, got ''"),
+        ("ndi:max-g=lots", ExpertError, "max-g must be a number of g, got 'lots'"),
+        ("ndi:max-g=9.5", ExpertError, "max-g 9.5 is outside 2..9 g"),
+        ("ndi:max-g=1", ExpertError, "max-g 1 is outside 2..9 g"),
+        ("ndi:max-g=nan", ExpertError, "outside 2..9 g"),
     ],
 )
 def test_a_bad_expert_name_is_refused_with_what_is_valid(name, error, says) -> None:
@@ -125,7 +125,7 @@ def test_fly_flies_the_expert_it_is_named() -> None:
     assert 7.9 < float(rep.trajectory.load_factor.max()) <= 8.06
     with pytest.raises(FlightRequestError, match="leave --expert out with --policy"):
         fly_split_s(policy="any.pt", expert="ndi:max-g=8")
-    with pytest.raises(ExpertDemosError, match=re.escape("max-g 12 is outside 2..9 g")):
+    with pytest.raises(ExpertError, match=re.escape("max-g 12 is outside 2..9 g")):
         fly_split_s(expert="ndi:max-g=12")
 
 

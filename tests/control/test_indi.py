@@ -26,7 +26,7 @@ from pilotclone.control.identify import (
     load_or_identify,
 )
 from pilotclone.control.indi import INDIConfig, INDIRateController, solve_unpinned
-from pilotclone.data.expert_demos import ExpertDemoSpec, generate_expert_demos
+from pilotclone.data.demos import DemoSpec, generate_demos
 from pilotclone.evaluate.closed_loop import evaluate_pilot
 from pilotclone.maneuvers import SplitS, assess_split_s
 from pilotclone.sim.expert import ExpertPilot
@@ -255,9 +255,9 @@ def test_cli_evaluate_and_demos_fly_the_indi_expert(
     assert r.exit_code == 2 and "unknown expert 'pid'; valid: ndi, indi" in r.output
     # the INDI expert goes through the one demonstrations path: 2 worker processes fly the
     # same rows as one process (its table identified once and handed to the workers)
-    two = ExpertDemoSpec((700.0, 800.0), (14000.0, 16000.0))
-    one = generate_expert_demos(two, workers=1, cache_dir=tmp_path / "cache")
-    par = generate_expert_demos(two, workers=2, cache_dir=tmp_path / "cache")
+    two = DemoSpec((700.0, 800.0), (14000.0, 16000.0), expert="indi")
+    one = generate_demos(two, workers=1, cache_dir=tmp_path / "cache")
+    par = generate_demos(two, workers=2, cache_dir=tmp_path / "cache")
     assert par.table.equals(one.table) and [r["expert"] for r in par.runs] == ["indi"] * 2
 
 
@@ -278,8 +278,8 @@ def test_indi_rejects_turbulence_the_ndi_expert_does_not(
     error over the last 5 s (level flight after the recovery) is 3-7 times smaller on every
     axis (seed 0: p 1.4 against 6.2 deg/s RMS, r 0.46 against 3.3), and it flies every point,
     where the NDI expert ends one with its body rates over the verdict's 10 deg/s."""
-    from pilotclone.data.expert_demos import guided_expert
     from pilotclone.sim.disturbances import parse_disturbances
+    from pilotclone.sim.experts import guided_expert
 
     trims = f16.trim_batch([v for v, _ in GUSTY], [h for _, h in GUSTY])
     gusts = parse_disturbances("turbulence-moderate", seed=seed)

@@ -12,10 +12,10 @@ import torch
 from typer.testing import CliRunner
 
 from pilotclone.aircraft import F16
+from pilotclone.analysis.sensitivity import COMMANDS, SensitivityError, input_sensitivity
 from pilotclone.cli import app
 from pilotclone.data.features import feature_names
 from pilotclone.data.windows import MinMaxScaler, load_runs, padded
-from pilotclone.evaluate.sensitivity import COMMANDS, SensitivityError, input_sensitivity
 from pilotclone.policy import CompositeLSTMAutoencoder, PolicyConfig
 from pilotclone.policy.checkpoint import PolicyCheckpoint, save_checkpoint
 from pilotclone.policy.ensemble import combine

@@ -114,7 +114,7 @@ def test_a_disturbed_evaluation_is_not_cut_into_chunks(tmp_path) -> None:
 def test_trajectories_of_chunks_concatenate_in_order_and_refuse_other_pilots() -> None:
     from pilotclone.aircraft import F16
     from pilotclone.evaluate.closed_loop import expert_reference
-    from pilotclone.executors.evaluation import concat_trajectories
+    from pilotclone.evaluate.parallel import concat_trajectories
 
     ac = F16()
     trims = ac.trim_batch([650.0, 800.0, 900.0], [12000.0, 15000.0, 18000.0])
@@ -130,7 +130,7 @@ def test_trajectories_of_chunks_concatenate_in_order_and_refuse_other_pilots() -
 
 
 def test_policy_chunks_never_hold_a_single_point_of_a_larger_grid() -> None:
-    from pilotclone.executors.evaluation import MIN_POLICY_CHUNK, policy_chunks
+    from pilotclone.evaluate.parallel import MIN_POLICY_CHUNK, policy_chunks
 
     assert policy_chunks(1, 8) == [[0]]
     assert policy_chunks(6, 4) == [[0, 1], [2, 3], [4, 5]]

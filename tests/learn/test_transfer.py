@@ -12,10 +12,10 @@ import torch
 from typer.testing import CliRunner
 
 from pilotclone.aircraft import F16
+from pilotclone.analysis.compare_models import compare_models, format_table
 from pilotclone.cli import app
 from pilotclone.data.features import feature_names, scaler_ranges
 from pilotclone.data.windows import MinMaxScaler, load_runs
-from pilotclone.evaluate.compare_models import compare_models, format_table
 from pilotclone.learn.transfer import (
     OPEN_WITHOUT_GRADIENT,
     TransferConfig,

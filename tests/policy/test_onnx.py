@@ -18,6 +18,7 @@ from pilotclone.data.features import feature_names
 from pilotclone.data.windows import MinMaxScaler
 from pilotclone.policy import CompositeLSTMAutoencoder, PolicyConfig, PolicyPilot
 from pilotclone.policy.checkpoint import PolicyCheckpoint, save_checkpoint
+from pilotclone.policy.loading import learned_pilot, load_policy
 from pilotclone.policy.onnx import (
     INPUT_NAME,
     OUTPUT_NAME,
@@ -28,7 +29,7 @@ from pilotclone.policy.onnx import (
     export_onnx,
     load_onnx_policy,
 )
-from pilotclone.policy.runtime import WindowedPilot, learned_pilot, load_policy
+from pilotclone.policy.runtime import WindowedPilot
 from pilotclone.sim.rollout import rollout
 from pilotclone.strictjson import loads as strict_loads
 

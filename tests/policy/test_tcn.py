@@ -201,3 +201,28 @@ def test_window_budget_errors() -> None:
             PolicyConfig(epoch_windows=bad)
         with pytest.raises(DaggerError, match="window_budget must be an integer >= 1"):
             DaggerConfig(window_budget=bad)
+
+
+@pytest.mark.parametrize("opset", [3, 17, 10_000])
+def test_export_refuses_an_opset_it_cannot_write(tmp_path: Path, opset: int) -> None:
+    """``export --opset 3`` printed the exporter's traceback, exited 0 and wrote opset 18."""
+    from typer.testing import CliRunner
+
+    from pilotclone.cli import app
+
+    feats = feature_names("thesis18")
+    ck = PolicyCheckpoint(
+        CFG,
+        feats,
+        MinMaxScaler(np.zeros(len(feats)), np.ones(len(feats))),
+        build_model(len(feats), CFG).state_dict(),
+    )
+    save_checkpoint(ck, tmp_path / "c.pt")
+    r = CliRunner().invoke(
+        app, ["export", "--policy", str(tmp_path / "c.pt"), "--onnx", str(tmp_path / "p.onnx"),
+              "--opset", str(opset)],
+    )  # fmt: skip
+    assert r.exit_code == 2, r.output
+    assert r.output.startswith(f"error: opset {opset} cannot be exported; valid: 18..")
+    assert r.output.count("\n") == 1
+    assert not (tmp_path / "p.onnx").exists()

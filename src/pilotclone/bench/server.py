@@ -126,7 +126,7 @@ def _serve_child(policy: str, conn) -> None:  # runs in the spawned process
 
     import torch
 
-    from pilotclone.policy.runtime import load_policy
+    from pilotclone.policy.loading import load_policy
     from pilotclone.serve.server import PilotServer, policy_spec
 
     torch.set_num_threads(1)
@@ -162,7 +162,7 @@ def run_server_benchmark(
     runs on onnxruntime whatever ``backend`` says."""
     import torch
 
-    from pilotclone.policy.runtime import ONNX_SUFFIX, load_policy
+    from pilotclone.policy.loading import ONNX_SUFFIX, load_policy
     from pilotclone.serve.client import PilotClient
     from pilotclone.serve.server import PilotServer, policy_spec
     from pilotclone.serve.wire import MessageType, decode_reply, encode_request, header_of

@@ -170,10 +170,10 @@ def dagger(
     expert (the loop's labels are those of the demonstrations' expert) than it was trained
     in, unless --allow-context-mismatch."""
     from pilotclone.data.demos import load_manifest
-    from pilotclone.data.expert_demos import check_expert
     from pilotclone.learn.critical import read_critical_error
     from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
     from pilotclone.policy.checkpoint import load_checkpoint
+    from pilotclone.sim.experts import check_expert
 
     if method in ("limit", "limit+dart") and critical is None and limit is None:
         raise DaggerError(
@@ -186,17 +186,6 @@ def dagger(
         limit = read_critical_error(
             critical, aircraft=aircraft, maneuver="split-s", expert=who
         ).limit_dps
-    from pilotclone.aircraft import get_aircraft
-    from pilotclone.policy.context import check_policy_context
-
-    # a clear error before any flying: missing, damaged or unsafe, or of another context
-    check_policy_context(
-        load_checkpoint(policy),
-        get_aircraft(aircraft, xcg=xcg),
-        allow_mismatch=allow_context_mismatch,
-        expert=who,
-        where=policy,
-    )
     cfg = DaggerConfig(
         method=method,
         iterations=iterations,
@@ -221,6 +210,17 @@ def dagger(
         select=select,
         warm_start=not from_scratch,
         seed=seed,
+    )
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.policy.context import check_policy_context
+
+    # a clear error before any flying: missing, damaged or unsafe, or of another context
+    check_policy_context(
+        load_checkpoint(policy),
+        get_aircraft(aircraft, xcg=xcg),
+        allow_mismatch=allow_context_mismatch,
+        expert=who,
+        where=policy,
     )
     res = run_dagger(
         policy, demos, out, cfg, aircraft=aircraft, xcg=xcg, resume=resume, progress=typer.echo

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from pilotclone.data.demos import DemoResult, DemoSpec
     from pilotclone.executors import Executor
 
-#: ``--expert``: the expert's rate controller (pilotclone.data.expert_demos.EXPERTS)
+#: ``--expert``: the expert's rate controller (pilotclone.sim.experts.EXPERTS)
 Expert = Annotated[
     str,
     typer.Option(
@@ -67,18 +67,16 @@ def fly_with_progress(
     quiet: bool = False,
     executor: Executor | None = None,
 ) -> DemoResult:
-    """:func:`~pilotclone.data.expert_demos.generate_expert_demos` (the NDI expert's
-    :func:`~pilotclone.data.demos.generate_demos`, or the expert ``spec`` names) with a
+    """:func:`~pilotclone.data.demos.generate_demos` (the expert ``spec`` names) with a
     progress bar on the terminal (none with ``quiet``)."""
     from rich.progress import Progress
 
-    from pilotclone.data.demos import generate_demos as generate_ndi_demos
-    from pilotclone.data.expert_demos import ExpertDemosError, expert_kind, spec_expert
-    from pilotclone.data.expert_demos import generate_expert_demos as generate_demos
+    from pilotclone.data.demos import generate_demos
+    from pilotclone.sim.experts import ExpertError, expert_kind
 
     if executor is not None and executor.name != "local" and expert_kind(spec.expert) != "ndi":
-        raise ExpertDemosError(
-            f"the {spec_expert(spec).upper()} expert flies its demonstrations in one process "
+        raise ExpertError(
+            f"the {spec.expert.upper()} expert flies its demonstrations in one process "
             f"(one batch); drop --executor {executor.name}"
         )
     with Progress(disable=quiet, transient=True) as bar:
@@ -90,7 +88,7 @@ def fly_with_progress(
             bar.update(task, completed=done, total=total)
 
         if executor is not None and expert_kind(spec.expert) == "ndi":
-            return generate_ndi_demos(spec, strict=strict, progress=tick, executor=executor)
+            return generate_demos(spec, strict=strict, progress=tick, executor=executor)
         return generate_demos(spec, workers=workers, strict=strict, progress=tick)
 
 
@@ -116,8 +114,7 @@ def demos(
     ray_address: RayAddress = None,
 ) -> None:
     """Fly the expert from every trim point of a grid and write the demonstration dataset."""
-    from pilotclone.data.demos import check_demos_folder, write_demos
-    from pilotclone.data.expert_demos import with_expert
+    from pilotclone.data.demos import check_demos_folder, with_expert, write_demos
     from pilotclone.evaluate.runs import expert_demo_spec
     from pilotclone.sim.grids import resolve_points
 

@@ -106,8 +106,7 @@ def evaluate(
         return
     if allow_context_mismatch:
         raise ValueError("--allow-context-mismatch is for --policy: the expert has no context")
-    from pilotclone.data.demos import write_demos
-    from pilotclone.data.expert_demos import spec_expert, with_expert
+    from pilotclone.data.demos import with_expert, write_demos
     from pilotclone.evaluate.runs import expert_demo_spec
     from pilotclone.evaluate.summary import expert_report, format_expert_summary
     from pilotclone.sim.grids import resolve_points
@@ -126,7 +125,7 @@ def evaluate(
         res = fly_with_progress(spec, quiet=as_json, executor=ex)
     if save is not None:
         write_demos(res, save)
-    who = spec_expert(spec)
+    who = spec.expert
     report = expert_report(res, pilot=_expert_label(pilot, who))
     report["expert"] = who
     typer.echo(strictjson.dumps(report, indent=2) if as_json else format_expert_summary(report))
@@ -166,7 +165,7 @@ def evaluate_policy(
     (:func:`pilotclone.evaluate.runs.evaluate_policy_grids`)."""
     from pilotclone.evaluate.runs import evaluate_policy_grids, policy_point_sets
     from pilotclone.evaluate.summary import format_policy_summary
-    from pilotclone.policy.runtime import load_policy
+    from pilotclone.policy.loading import load_policy
 
     ckpt = load_policy(policy)  # FILE.onnx: flown on onnxruntime
     sets = policy_point_sets(grid, speeds, altitudes)
@@ -189,7 +188,7 @@ def evaluate_policy(
 
 def _expert_label(pilot: str, who: str) -> str:
     """``expert`` for the default NDI expert, else ``expert (INDI)``, ``expert (ndi:max-g=8)``."""
-    from pilotclone.data.expert_demos import expert_label
+    from pilotclone.sim.experts import expert_label
 
     return expert_label(who).replace("expert", pilot, 1)
 
@@ -204,12 +203,12 @@ def evaluate_expert_disturbed(
     """``evaluate --disturbance`` for the expert: the guided expert flown once in ``dist`` on
     its plant, judged by the verdict; ``--save DIR`` writes ``DIR/expert.parquet``."""
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.data.expert_demos import expert_kind, guided_expert, spec_expert
     from pilotclone.data.files import write_trajectory
     from pilotclone.evaluate.closed_loop import expert_reference, trim_points
     from pilotclone.evaluate.summary import format_expert_summary
     from pilotclone.maneuvers import assess_split_s
     from pilotclone.sim.disturbances import DisturbanceError
+    from pilotclone.sim.experts import expert_kind, guided_expert
     from pilotclone.sim.rollout import rollout
 
     if spec.mode != "guided":
@@ -218,7 +217,7 @@ def evaluate_expert_disturbed(
             f"--mode {spec.mode} is not supported with it"
         )
     nominal = get_aircraft(spec.aircraft, xcg=spec.xcg)
-    who = spec_expert(spec)
+    who = spec.expert
     # INDI's table is identified on the nominal aircraft: the expert does not know the plant
     pilot = None if expert_kind(who) == "ndi" else guided_expert(nominal, who)
     ac = dist.plant(nominal)
@@ -275,9 +274,9 @@ def sensitivity(
     mean |d command / d scaled input| summed over the window (and at its newest sample),
     largest first (README, "Features: the copycat problem")."""
     from pilotclone.aircraft import get_aircraft
+    from pilotclone.analysis.sensitivity import COMMANDS, SensitivityError, input_sensitivity
     from pilotclone.data.demos import load_manifest
     from pilotclone.data.windows import load_runs
-    from pilotclone.evaluate.sensitivity import COMMANDS, SensitivityError, input_sensitivity
     from pilotclone.policy.checkpoint import load_checkpoint
 
     if top < 1:

@@ -28,8 +28,8 @@ def export(
     match torch's within 1e-5 on random windows. Fly it with `evaluate --policy FILE.onnx`.
     """
     from pilotclone.policy.checkpoint import load_checkpoint
+    from pilotclone.policy.loading import ONNX_SUFFIX
     from pilotclone.policy.onnx import OnnxPolicyError, export_onnx
-    from pilotclone.policy.runtime import ONNX_SUFFIX
 
     if policy.suffix.lower() == ONNX_SUFFIX:
         raise OnnxPolicyError(

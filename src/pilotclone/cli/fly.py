@@ -51,9 +51,9 @@ def fly(
     """Fly one Split-S from a trim point, optionally in real time, to FlightGear and Tacview.
     A policy is refused on another aircraft, xcg, sample period or control mode than it was
     trained in, unless --allow-context-mismatch."""
-    from pilotclone.data.expert_demos import check_expert
     from pilotclone.interop.geodetic import GeoOrigin
     from pilotclone.interop.realtime import fly_split_s
+    from pilotclone.sim.experts import check_expert
 
     if policy is None and pilot != "expert":
         raise ValueError(f"unknown pilot {pilot!r}; valid: expert, or --policy CKPT")
@@ -62,7 +62,7 @@ def fly(
     if policy is not None:  # checked before anything starts (fly_split_s loads it again)
         from pilotclone.aircraft import get_aircraft
         from pilotclone.policy.context import check_policy_context
-        from pilotclone.policy.runtime import load_policy
+        from pilotclone.policy.loading import load_policy
 
         check_policy_context(
             load_policy(policy),

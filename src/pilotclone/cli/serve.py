@@ -73,7 +73,6 @@ def serve(
     refused on another aircraft, xcg, sample period or control mode than it was trained in,
     unless --allow-context-mismatch."""
     from pilotclone.aircraft.registry import get_aircraft
-    from pilotclone.data.expert_demos import check_expert
     from pilotclone.policy.context import FlightContextWarning
     from pilotclone.serve.server import (
         BACKENDS,
@@ -84,6 +83,7 @@ def serve(
         policy_spec,
     )
     from pilotclone.serve.wire import VERSION
+    from pilotclone.sim.experts import check_expert
 
     caught: list[warnings.WarningMessage] = []
     if pilot not in PILOTS:

@@ -56,7 +56,7 @@ def train(
     from pilotclone.data.demos import load_manifest
     from pilotclone.evaluate.plots import plot_training_curves
     from pilotclone.evaluate.summary import format_mse
-    from pilotclone.learn.bc import read_metrics
+    from pilotclone.learn.bc import check_window, read_metrics
     from pilotclone.learn.bc import train as run_training
     from pilotclone.policy import PolicyConfig
 
@@ -78,6 +78,8 @@ def train(
         limit_weight=limit_weight,
     )
     limits = get_aircraft(manifest["spec"]["aircraft"]).control_limits
+    # the request's errors before the progress bar starts (and before anything is written)
+    check_window(cfg, int(manifest["n_samples_per_run"]))
     cols = [
         TextColumn("{task.description}"),
         BarColumn(),

@@ -93,7 +93,7 @@ def transfer(
     )
     res = run_transfer(policy, out, cfg, progress=None if as_json else typer.echo)
     if figures and "a" in cfg.variants:
-        from pilotclone.evaluate.transfer_plots import plot_transfer
+        from pilotclone.analysis.transfer_plots import plot_transfer
 
         for p in plot_transfer(out):
             if not as_json:
@@ -121,8 +121,8 @@ def compare_models(
 ) -> None:
     """Trim alpha, throttle and elevator and the expert's Split-S altitude loss and duration
     of several aircraft at the same trim points."""
-    from pilotclone.evaluate.compare_models import compare_models as run
-    from pilotclone.evaluate.compare_models import format_table
+    from pilotclone.analysis.compare_models import compare_models as run
+    from pilotclone.analysis.compare_models import format_table
     from pilotclone.sim.grids import grid_points, parse_values
 
     s, a = grid_points(parse_values(speeds, "speeds"), parse_values(altitudes, "altitudes"))

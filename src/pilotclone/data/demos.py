@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -79,11 +79,11 @@ class DemoSpec:
     sample_dt_s: float = SAMPLE_DT_S
     substeps: int = SUBSTEPS
     grid: str = "custom"
-    #: who flies: ``ndi`` (model-based) or ``indi`` (pilotclone.data.expert_demos.EXPERTS)
+    #: who flies: ``ndi`` (model-based) or ``indi`` (pilotclone.sim.experts.EXPERTS)
     expert: str = "ndi"
 
     def __post_init__(self) -> None:
-        from pilotclone.data.expert_demos import check_expert
+        from pilotclone.sim.experts import check_expert
 
         object.__setattr__(self, "expert", check_expert(self.expert))
         if self.maneuver not in MANEUVERS:
@@ -116,10 +116,10 @@ def _fly_chunk(
     """Trim and fly the points ``idx`` of ``spec`` in one batch (a worker's task); an INDI
     expert uses the effectiveness table ``schedule`` identified once by the caller."""
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.data.expert_demos import expert_controller
     from pilotclone.maneuvers import SplitS
     from pilotclone.maneuvers.replay import RateProfile, Replay
     from pilotclone.sim.expert import ExpertPilot
+    from pilotclone.sim.experts import expert_controller
     from pilotclone.sim.rollout import rollout
 
     ac = get_aircraft(spec.aircraft, xcg=spec.xcg)
@@ -199,6 +199,14 @@ def demo_table(traj: Trajectory, run_ids: list[int]) -> tuple[pa.Table, list[dic
     return table, runs
 
 
+def with_expert(spec: DemoSpec, expert: str) -> DemoSpec:
+    """``spec`` flown by ``expert`` (a name :func:`~pilotclone.sim.experts.parse_expert`
+    reads; recorded canonical)."""
+    from pilotclone.sim.experts import check_expert
+
+    return replace(spec, expert=check_expert(expert))
+
+
 def generate_demos(
     spec: DemoSpec,
     *,
@@ -216,8 +224,8 @@ def generate_demos(
     A point outside the model's range or that cannot be trimmed is reported by name in
     ``skipped``; with ``strict`` it raises :class:`TrimError` instead.
     """
-    from pilotclone.data.expert_demos import expert_kind
     from pilotclone.executors import LocalExecutor, WorkerDiedError, split_chunks
+    from pilotclone.sim.experts import expert_kind
 
     schedule = None
     if expert_kind(spec.expert) == "indi":

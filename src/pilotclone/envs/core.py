@@ -26,7 +26,6 @@ import numpy as np
 from pilotclone.aircraft import get_aircraft
 from pilotclone.aircraft.base import Array
 from pilotclone.control.ndi import NDIConfig
-from pilotclone.data.expert_demos import guided_expert
 from pilotclone.data.features import compute_features, continuous_angle, feature_names
 from pilotclone.data.windows import PHYSICAL_ALPHA_RAD, PHYSICAL_SPEED_FPS
 from pilotclone.envs.tracker import OnlineSplitSTracker
@@ -38,6 +37,7 @@ from pilotclone.maneuvers.split_s import (
     flight_path_angle,
 )
 from pilotclone.sim.expert import ExpertPilot
+from pilotclone.sim.experts import guided_expert
 from pilotclone.sim.grids import grid_axes
 from pilotclone.sim.rollout import N_SAMPLES, SAMPLE_DT_S, SUBSTEPS, _advance
 
@@ -144,7 +144,7 @@ def env_expert(expert: str | None = None, checkpoint: Any = None) -> str:
     default ``ndi``. Only NDI experts (any load-factor limit) define the reward: the INDI
     expert is refused here, as is a checkpoint of an INDI expert without an explicit
     ``expert``."""
-    from pilotclone.data.expert_demos import parse_expert
+    from pilotclone.sim.experts import parse_expert
 
     from_checkpoint = expert is None and checkpoint is not None
     if from_checkpoint:

@@ -20,7 +20,7 @@ from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.maneuvers import assess_split_s
 from pilotclone.maneuvers.split_s import TRACK_PHASES, ManeuverVerdict, track_split_s
 from pilotclone.policy.checkpoint import PolicyCheckpoint
-from pilotclone.policy.runtime import learned_pilot
+from pilotclone.policy.loading import learned_pilot
 from pilotclone.sim.pilot import Pilot
 from pilotclone.sim.rollout import rollout
 from pilotclone.sim.smoothness import split_s_smoothness
@@ -235,9 +235,9 @@ def reference_expert(ckpt: PolicyCheckpoint | OnnxPolicy, aircraft: Aircraft) ->
     expert can fly the aircraft; else the aircraft's own (:func:`default_expert`: an NDI
     expert needs the equations of motion; a checkpoint that records no expert gets the
     default)."""
-    from pilotclone.data.expert_demos import parse_expert
     from pilotclone.errors import UnknownNameError
     from pilotclone.policy.context import context_of
+    from pilotclone.sim.experts import parse_expert
 
     own = default_expert(aircraft)
     name = str(context_of(ckpt).get("expert") or "")
@@ -259,10 +259,10 @@ def expert_reference(
 ) -> Trajectory:
     """The guided expert's Split-S from ``trims``: the reference every pilot is compared with
     (flown in ``disturbance``, if given). ``expert`` names it
-    (:func:`~pilotclone.data.expert_demos.parse_expert`, e.g. ``ndi:max-g=8``); by default
+    (:func:`~pilotclone.sim.experts.parse_expert`, e.g. ``ndi:max-g=8``); by default
     the aircraft's own (:func:`default_expert`: NDI where the aircraft offers its equations of
     motion, else INDI, its identified table from the cache)."""
-    from pilotclone.data.expert_demos import guided_expert
+    from pilotclone.sim.experts import guided_expert
 
     return rollout(
         aircraft,

@@ -124,7 +124,7 @@ def evaluate_policy_grids(
     ``SAVE/evaluation.json``.
 
     ``executor`` (:mod:`pilotclone.executors`) flies each grid's points in chunks on it
-    (:func:`~pilotclone.executors.evaluation.evaluate_policy_on`); ``disturbance``
+    (:func:`~pilotclone.evaluate.parallel.evaluate_policy_on`); ``disturbance``
     (:class:`~pilotclone.sim.disturbances.Disturbances`) flies policy and expert in it (one
     batch per grid: its draws are made per batch, so not with an executor) and the report
     says which.
@@ -150,7 +150,7 @@ def evaluate_policy_grids(
         where=policy_path,
     )
     if executor is not None:
-        from pilotclone.executors.evaluation import evaluate_policy_on
+        from pilotclone.evaluate.parallel import evaluate_policy_on
 
         def fly(s, a):
             return evaluate_policy_on(executor, ckpt, s, a, aircraft=aircraft, xcg=xcg)

@@ -159,7 +159,7 @@ def fly_split_s(
     expert: str = "ndi",
 ) -> FlightReport:
     """Fly one Split-S from the trim point (``speed_fps``, ``altitude_ft``): the guided
-    expert ``expert`` (a name :func:`~pilotclone.data.expert_demos.parse_expert` reads:
+    expert ``expert`` (a name :func:`~pilotclone.sim.experts.parse_expert` reads:
     ``ndi``, ``indi``, ``ndi:max-g=8``), or the learned pilot of ``policy`` (a checkpoint, a
     training run folder or an exported ``.onnx`` model). With ``realtime`` paced to the wall
     clock (deadline misses counted; a given ``pacer`` sets the pacing instead); with
@@ -168,8 +168,8 @@ def fly_split_s(
     trim point, policy file, address, paths) fails before the flight.
     """
     from pilotclone.aircraft import get_aircraft
-    from pilotclone.data.expert_demos import check_expert, expert_label
     from pilotclone.maneuvers import assess_split_s
+    from pilotclone.sim.experts import check_expert, expert_label
     from pilotclone.sim.rollout import rollout
 
     expert = check_expert(expert)
@@ -237,9 +237,9 @@ def fly_split_s(
 def _pilot(policy: str | Path | None, aircraft: Any, expert: str = "ndi") -> Any:
     """The guided expert ``expert`` (``policy`` None) or the learned pilot of a policy file."""
     if policy is None:
-        from pilotclone.data.expert_demos import guided_expert
+        from pilotclone.sim.experts import guided_expert
 
         return guided_expert(aircraft, expert)
-    from pilotclone.policy.runtime import learned_pilot, load_policy
+    from pilotclone.policy.loading import learned_pilot, load_policy
 
     return learned_pilot(load_policy(policy), aircraft)

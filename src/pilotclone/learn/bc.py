@@ -324,6 +324,7 @@ def train(
     if init is not None:
         _check_init(init, config)
     demos = load_runs(data_dir, config.feature_set, limits)
+    check_window(config, demos.features.shape[1])
     if context is None:
         context = demos_context(load_manifest(data_dir)["spec"])
     excluded = 0
@@ -559,6 +560,15 @@ def train(
         excluded,
         time.perf_counter() - t_start,
     )
+
+
+def check_window(config: PolicyConfig, n_samples: int) -> None:
+    """A window no longer than the runs (``n_samples`` each), or the error naming both."""
+    if config.window > n_samples:
+        raise TrainingError(
+            f"window {config.window} samples is longer than the runs ({n_samples} samples); "
+            f"valid: 1..{n_samples}"
+        )
 
 
 def _keys(runs: Runs) -> list[list[int]]:

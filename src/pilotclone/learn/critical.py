@@ -31,10 +31,10 @@ import numpy as np
 
 from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.atomic import write_text_atomic
-from pilotclone.data.expert_demos import check_expert, guided_expert
 from pilotclone.errors import PilotcloneError
 from pilotclone.maneuvers import assess_split_s
 from pilotclone.maneuvers.split_s import TRACK_PHASES, track_split_s
+from pilotclone.sim.experts import check_expert, guided_expert
 from pilotclone.sim.rollout import rollout
 
 if TYPE_CHECKING:
@@ -69,7 +69,7 @@ class CriticalError:
     per_phase: dict[str, dict[str, float]]
     cases: list[dict[str, Any]]
     grid: dict[str, Any]
-    #: the expert that recovers (its canonical name, pilotclone.data.expert_demos.parse_expert)
+    #: the expert that recovers (its canonical name, pilotclone.sim.experts.parse_expert)
     expert: str = "ndi"
 
     def to_dict(self) -> dict[str, Any]:
@@ -141,7 +141,7 @@ def search_critical_error(
     per worker, each bisected on its own, and the cases merged in the order of the points:
     every case's bisection depends only on its own flights, so the result is the same.
     ``expert`` is the expert that flies and recovers (a name
-    :func:`~pilotclone.data.expert_demos.parse_expert` reads, e.g. ``ndi:max-g=8``)."""
+    :func:`~pilotclone.sim.experts.parse_expert` reads, e.g. ``ndi:max-g=8``)."""
     from pilotclone.executors import LocalExecutor, split_chunks
 
     for ph in phases:

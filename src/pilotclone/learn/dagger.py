@@ -62,7 +62,6 @@ from pilotclone.aircraft.base import Aircraft, TrimPoint
 from pilotclone.atomic import atomic_path, write_text_atomic
 from pilotclone.control import NDIRateController
 from pilotclone.data.demos import load_manifest
-from pilotclone.data.expert_demos import check_expert, expert_controller
 from pilotclone.data.files import (
     content_hash,
     json_default,
@@ -77,6 +76,7 @@ from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
 from pilotclone.policy.runtime import PolicyPilot
 from pilotclone.sim.disturbances import InitialOffsets, parse_disturbances
 from pilotclone.sim.expert import ExpertPilot
+from pilotclone.sim.experts import check_expert, expert_controller
 from pilotclone.sim.gate import REFERENCES, Envelope, GatedPilot, GateError
 from pilotclone.sim.grids import spec_points
 from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout

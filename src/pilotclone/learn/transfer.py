@@ -172,7 +172,7 @@ class TransferConfig:
 
             spec_points(self.dagger_grid)  # an unknown grid names the valid ones, before work
         if self.expert is not None:
-            from pilotclone.data.expert_demos import check_expert
+            from pilotclone.sim.experts import check_expert
 
             object.__setattr__(self, "expert", check_expert(self.expert))
 
@@ -233,9 +233,9 @@ def target_expert(aircraft: Aircraft, expert: str | None = None, source: str | N
     equations of motion, INDI where it does not, at the load-factor limit of the expert the
     policy learned from (``source``, its flight context's expert: a pilot trained on
     ``ndi:max-g=8`` transfers to ``indi:max-g=8``, the margin it learned to fly with)."""
-    from pilotclone.data.expert_demos import ExpertSpec, parse_expert
     from pilotclone.errors import UnknownNameError
     from pilotclone.evaluate.closed_loop import default_expert
+    from pilotclone.sim.experts import ExpertSpec, parse_expert
 
     if expert is not None:
         return expert
@@ -398,7 +398,7 @@ def expert_flights(
     ac: Aircraft, expert: str, trims: list[TrimPoint], schedule: Any = None
 ) -> Trajectory:
     """The target expert's guided Split-S from ``trims`` (the reference of the evaluation)."""
-    from pilotclone.data.expert_demos import guided_expert
+    from pilotclone.sim.experts import guided_expert
     from pilotclone.sim.rollout import rollout
 
     return rollout(ac, guided_expert(ac, expert, schedule=schedule), trims, maneuver="split-s")
@@ -443,9 +443,9 @@ def run_transfer(
     from pilotclone.aircraft import get_aircraft
     from pilotclone.control.identify import load_or_identify
     from pilotclone.data.demos import DemoSpec, generate_demos, write_demos
-    from pilotclone.data.expert_demos import expert_kind
     from pilotclone.evaluate.closed_loop import evaluate_pilot, trim_points
     from pilotclone.policy.runtime import PolicyPilot
+    from pilotclone.sim.experts import expert_kind
 
     say = progress or (lambda _m: None)
     out = Path(out)
@@ -659,9 +659,9 @@ def _dagger_round(
     """One Limit-DAgger round of ``ckpt`` on the target (the learned pilot through the gate,
     the target's expert taking over), written as ``round-000``; the demonstrations plus the
     round's aggregated samples, and how many expert labels that added."""
-    from pilotclone.data.expert_demos import expert_controller
     from pilotclone.data.windows import read_runs
     from pilotclone.learn.dagger import DaggerConfig, fly_round, write_round
+    from pilotclone.sim.experts import expert_controller
 
     dcfg = DaggerConfig(limit_dps=cfg.dagger_limit_dps, iterations=1, seed=cfg.seed)
     ctl = expert_controller(ac, expert, schedule=schedule)

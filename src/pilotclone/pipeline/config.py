@@ -98,8 +98,8 @@ class DemosSection:
     workers: int = option(1, "worker processes", low=1, high=256)
 
     def __post_init__(self) -> None:
-        from pilotclone.data.expert_demos import EXPERT_FORM, check_expert
         from pilotclone.errors import UnknownNameError
+        from pilotclone.sim.experts import EXPERT_FORM, check_expert
 
         try:
             check_expert(self.expert)

@@ -95,8 +95,7 @@ class Stage:
 
 def run_demos(ctx: StageContext) -> None:
     """``pilotclone demos --out RUN`` then ``pilotclone plot demos RUN``."""
-    from pilotclone.data.demos import check_demos_folder, write_demos
-    from pilotclone.data.expert_demos import generate_expert_demos, with_expert
+    from pilotclone.data.demos import check_demos_folder, generate_demos, with_expert, write_demos
     from pilotclone.evaluate.plots import plot_demos
     from pilotclone.evaluate.runs import expert_demo_spec
     from pilotclone.pipeline.config import grid_points_of
@@ -110,7 +109,7 @@ def run_demos(ctx: StageContext) -> None:
     def tick(done: int, total: int) -> None:
         ctx.progress.update(done, total, "trim points")
 
-    res = generate_expert_demos(spec, workers=c.demos.workers, progress=tick)
+    res = generate_demos(spec, workers=c.demos.workers, progress=tick)
     for sk in res.skipped:
         ctx.progress.message(f"skipped: {sk['error']}")
     write_demos(res, ctx.run, refuse_other=True)
@@ -334,7 +333,7 @@ def _evaluate(ctx: StageContext, policy: Path, save: Path, label: str = "") -> N
     from pilotclone.evaluate.runs import evaluate_policy_grids
     from pilotclone.evaluate.summary import format_policy_summary
     from pilotclone.pipeline.config import grid_points_of
-    from pilotclone.policy.runtime import load_policy
+    from pilotclone.policy.loading import load_policy
 
     c = ctx.config
     sets = [grid_points_of(g, "evaluate.grids") for g in c.evaluate.grids]
@@ -373,7 +372,7 @@ def run_robustness(ctx: StageContext) -> None:
     ``evaluation.json`` (written last) is there."""
     from pilotclone.evaluate.runs import evaluate_policy_grids
     from pilotclone.pipeline.config import grid_points_of
-    from pilotclone.policy.runtime import load_policy
+    from pilotclone.policy.loading import load_policy
     from pilotclone.sim.disturbances import parse_disturbances
 
     c = ctx.config

@@ -78,6 +78,8 @@ from pilotclone.policy.checkpoint import (
 from pilotclone.policy.model import PolicyConfig
 from pilotclone.policy.runtime import WindowedPilot
 
+#: The oldest ONNX opset the torch exporter writes (its dynamo path starts at 18).
+MIN_OPSET = 18
 KIND = "pilotclone-onnx-policy"
 FORMAT_VERSION = 1
 """Version of the exported model's metadata and signature."""
@@ -311,8 +313,9 @@ def export_onnx(
     The batch axis is dynamic. Before writing, onnxruntime runs the exported model on seeded
     random windows at each batch size of ``parity_batches``; if its commands differ from
     torch's by more than :data:`PARITY_ATOL`, nothing is written and
-    :class:`OnnxPolicyError` says by how much. ``opset``: the ONNX opset (the exporter's
-    default when None).
+    :class:`OnnxPolicyError` says by how much. ``opset``: the ONNX opset, from
+    :data:`MIN_OPSET` to the installed onnx's newest (the exporter's default when None); a
+    model the exporter wrote at another opset than asked is refused, not written.
     """
     import onnx
     import torch
@@ -320,6 +323,14 @@ def export_onnx(
     path = Path(path)
     if path.suffix.lower() != ".onnx":
         raise OnnxPolicyError(f"{path}: an exported policy's file name ends in .onnx")
+    newest = onnx.defs.onnx_opset_version()
+    if opset is not None and not (
+        isinstance(opset, int) and not isinstance(opset, bool) and MIN_OPSET <= opset <= newest
+    ):
+        raise OnnxPolicyError(
+            f"opset {opset!r} cannot be exported; valid: {MIN_OPSET}..{newest} (the torch "
+            "exporter's oldest to the installed onnx's newest)"
+        )
     meta = export_metadata(ckpt)
     module = _act_module(ckpt)
     w, f = ckpt.config.window, len(ckpt.features)
@@ -338,6 +349,12 @@ def export_onnx(
             **kwargs,
         )
     proto = program.model_proto
+    got = [o.version for o in proto.opset_import if o.domain in ("", "ai.onnx")]
+    if opset is not None and got != [opset]:
+        raise OnnxPolicyError(
+            f"the exporter wrote opset {got[0] if got else 'none'}, not the {opset} asked for; "
+            f"nothing written (valid: {MIN_OPSET}..{newest})"
+        )
     proto.producer_name = PRODUCER
     proto.doc_string = (
         "pilotclone learned pilot (composite LSTM autoencoder, flying path): "

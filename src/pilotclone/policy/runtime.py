@@ -11,16 +11,12 @@ commands (B, 4): :class:`PolicyPilot` runs the torch network under ``torch.infer
 :class:`pilotclone.policy.onnx.OnnxPilot` an exported ONNX model on onnxruntime. Both fly
 the same features, the same windows and the same command mapping.
 
-:func:`load_policy` reads either kind of policy file (``.onnx``: an exported model, anything
-else: a checkpoint or a training run folder) and :func:`learned_pilot` builds the pilot for
-it.
+Reading either kind of policy file and building its pilot is :mod:`pilotclone.policy.loading`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -28,13 +24,7 @@ import torch
 from pilotclone.aircraft.base import Array, ControlLimits, TrimPoint
 from pilotclone.data.features import compute_features, continuous_angle
 from pilotclone.data.windows import MinMaxScaler
-from pilotclone.policy.checkpoint import PolicyCheckpoint, load_checkpoint
-
-if TYPE_CHECKING:
-    from pilotclone.policy.onnx import OnnxPolicy
-
-#: The suffix that makes :func:`load_policy` read an exported ONNX model.
-ONNX_SUFFIX = ".onnx"
+from pilotclone.policy.checkpoint import PolicyCheckpoint
 
 
 class WindowedPilot:
@@ -199,30 +189,3 @@ class PolicyPilot(WindowedPilot):
         with torch.inference_mode():
             y = self.model.act(torch.from_numpy(windows))
         return y.numpy()
-
-
-def load_policy(path: str | Path) -> PolicyCheckpoint | OnnxPolicy:
-    """A policy file of either kind: a path ending in ``.onnx`` is read as an exported ONNX
-    model (:func:`pilotclone.policy.onnx.load_onnx_policy`), anything else as a checkpoint or
-    a training run folder (:func:`~pilotclone.policy.checkpoint.load_checkpoint`)."""
-    if Path(path).suffix.lower() == ONNX_SUFFIX:
-        from pilotclone.policy.onnx import load_onnx_policy
-
-        return load_onnx_policy(path)
-    return load_checkpoint(path)
-
-
-def learned_pilot(policy: PolicyCheckpoint | OnnxPolicy, aircraft, **kwargs: Any) -> WindowedPilot:
-    """The pilot flying ``policy`` on ``aircraft`` (its limits and load factor): a
-    :class:`PolicyPilot` (torch) for a checkpoint, an
-    :class:`~pilotclone.policy.onnx.OnnxPilot` (onnxruntime) for an ONNX policy. ``kwargs``
-    go to the pilot (``threads``)."""
-    if isinstance(policy, PolicyCheckpoint):
-        return PolicyPilot.for_aircraft(policy, aircraft, **kwargs)
-    from pilotclone.policy.onnx import OnnxPilot, OnnxPolicy
-
-    if isinstance(policy, OnnxPolicy):
-        return OnnxPilot.for_aircraft(policy, aircraft, **kwargs)
-    raise TypeError(
-        f"a learned pilot flies a PolicyCheckpoint or an OnnxPolicy, not a {type(policy).__name__}"
-    )

@@ -192,7 +192,7 @@ def load_served_policy(
         context_of,
         same_aircraft,
     )
-    from pilotclone.policy.runtime import ONNX_SUFFIX, load_policy
+    from pilotclone.policy.loading import ONNX_SUFFIX, load_policy
 
     say = say or (lambda msg: None)
     if backend not in BACKENDS:
@@ -247,10 +247,10 @@ def load_served_policy(
 
 def expert_spec(aircraft: Aircraft, expert: str = "ndi") -> PilotSpec:
     """The guided expert ``expert`` (``ndi``, ``indi``, ``ndi:max-g=8``: a name
-    :func:`~pilotclone.data.expert_demos.parse_expert` reads) flying the Split-S on
+    :func:`~pilotclone.sim.experts.parse_expert` reads) flying the Split-S on
     ``aircraft`` (for testing a client). The INDI expert's effectiveness table is found once,
     here, and shared by the sessions."""
-    from pilotclone.data.expert_demos import check_expert, expert_kind, guided_expert
+    from pilotclone.sim.experts import check_expert, expert_kind, guided_expert
 
     who = check_expert(expert)
     table = None

@@ -164,11 +164,15 @@ def resolve_points(
     :func:`named_points`), or of the text lists ``speeds`` x ``altitudes`` (each as
     :func:`parse_values` reads it); ``default`` when none of the three is given.
 
-    Speeds and altitudes, when given, win over ``grid``; they must come together. An unknown
-    grid raises :class:`~pilotclone.errors.UnknownNameError` naming the valid grids; a
-    malformed list, or only one of speeds and altitudes, a :class:`GridSpecError` naming the
-    option (``--speeds``, ``--altitudes``) and what it accepts.
+    Speeds and altitudes come together, and never with ``grid``. An unknown grid raises
+    :class:`~pilotclone.errors.UnknownNameError` naming the valid grids; a malformed list,
+    only one of speeds and altitudes, or a grid given with them a :class:`GridSpecError`
+    naming the options (``--grid``, ``--speeds``, ``--altitudes``) and what they accept.
     """
+    if grid is not None and (speeds is not None or altitudes is not None):
+        raise GridSpecError(
+            f"--grid {grid} and --speeds/--altitudes name two sets of trim points; give one"
+        )
     if speeds is not None or altitudes is not None:
         if speeds is None or altitudes is None:
             raise GridSpecError("give both --speeds and --altitudes (or a --grid)")

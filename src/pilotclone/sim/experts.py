@@ -1,34 +1,28 @@
-"""Demonstrations by a chosen expert: the model-based NDI expert (what
-:func:`~pilotclone.data.demos.generate_demos` flies) or the sensor-based INDI expert
-(:mod:`pilotclone.control.indi`), which needs no equations of motion.
+"""The experts, by name: construction and naming of the pilot that demonstrates.
 
-Both fly the same guidance (:class:`~pilotclone.maneuvers.SplitS`, or a replayed profile)
-through :class:`~pilotclone.sim.expert.ExpertPilot`, on the same sampling, and their runs are
-judged and written alike (:func:`~pilotclone.data.demos.demo_table`,
-:func:`~pilotclone.data.demos.write_demos`), through the one path
-:func:`~pilotclone.data.demos.generate_demos` (worker processes and executors included). The
-request's ``DemoSpec.expert`` names the expert, so the manifest and the data file's metadata
-record who flew. The INDI expert's control-effectiveness table is identified on the aircraft,
-or read from the cache (:func:`pilotclone.control.identify.load_or_identify`; docs/indi.md).
-
-**An expert's name** is ``ndi`` or ``indi``, optionally with the load-factor limit of its
-envelope protection: ``ndi:max-g=8`` (:func:`parse_expert`). The limit is the expert's, not
-the verdict's (the verdict allows 9 g): the default, 8.5 g
+**An expert's name** is ``ndi`` (the model-based NDI rate controller,
+:mod:`pilotclone.control.ndi`) or ``indi`` (the sensor-based INDI controller,
+:mod:`pilotclone.control.indi`, which needs no equations of motion), optionally with the
+load-factor limit of its envelope protection: ``ndi:max-g=8`` (:func:`parse_expert`). The
+limit is the expert's, not the verdict's (the verdict allows 9 g): the default, 8.5 g
 (:attr:`~pilotclone.control.ndi.NDIConfig.n_max_g`), leaves half a g between what the expert
 holds in the pull-through and what fails the run. The canonical name (:func:`check_expert`)
 drops a limit equal to the default, so ``ndi:max-g=8.5`` is ``ndi``; it is what the
 manifests, the policies' flight contexts and the loop's labels record and compare, so a
 policy trained on one expert's demonstrations is labelled by the same expert.
+
+:func:`expert_controller` builds an expert's rate controller for an aircraft (the INDI
+expert's control-effectiveness table is identified on the aircraft, or read from the cache:
+:func:`pilotclone.control.identify.load_or_identify`; docs/indi.md) and
+:func:`guided_expert` the expert flying the Split-S guidance.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pilotclone.data.demos import DemoResult, DemoSpec, generate_demos
 from pilotclone.errors import PilotcloneError, UnknownNameError
 from pilotclone.sim.rollout import SAMPLE_DT_S
 
@@ -38,11 +32,12 @@ if TYPE_CHECKING:
     from pilotclone.control.identify import EffectivenessSchedule
     from pilotclone.sim.expert import ExpertPilot, RateController
 
+
 #: The experts' rate controllers, by name: ``ndi`` (model-based, the default) and ``indi``.
 EXPERTS: tuple[str, ...] = ("ndi", "indi")
 
 
-class ExpertDemosError(PilotcloneError, ValueError):
+class ExpertError(PilotcloneError, ValueError):
     """An expert request that cannot be flown as asked."""
 
 
@@ -81,7 +76,7 @@ def parse_expert(name: str) -> ExpertSpec:
     """The expert ``name`` names: ``ndi``, ``indi``, or either with ``:max-g=G`` (the
     load-factor limit of its envelope protection, in g, within :data:`EXPERT_MAX_G_RANGE`).
     An unknown controller is an :class:`UnknownNameError` listing :data:`EXPERTS`; a malformed
-    option or a limit out of range an :class:`ExpertDemosError` naming the accepted form."""
+    option or a limit out of range an :class:`ExpertError` naming the accepted form."""
     from pilotclone.control import NDIConfig
 
     text = str(name).strip().lower()
@@ -92,18 +87,16 @@ def parse_expert(name: str) -> ExpertSpec:
         return ExpertSpec(kind)
     key, eq, value = opts.partition("=")
     if key.strip() != "max-g" or not eq:
-        raise ExpertDemosError(
+        raise ExpertError(
             f"expert {name!r}: unknown option {opts!r}; an expert is written {EXPERT_FORM}"
         )
     try:
         g = float(value)
     except ValueError:
-        raise ExpertDemosError(
-            f"expert {name!r}: max-g must be a number of g, got {value!r}"
-        ) from None
+        raise ExpertError(f"expert {name!r}: max-g must be a number of g, got {value!r}") from None
     lo, hi = EXPERT_MAX_G_RANGE
     if not lo <= g <= hi:  # also refuses nan
-        raise ExpertDemosError(
+        raise ExpertError(
             f"expert {name!r}: max-g {value.strip()} is outside {lo:g}..{hi:g} g (the "
             f"Split-S verdict allows {hi:g} g; the default is {NDIConfig.n_max_g:g})"
         )
@@ -172,39 +165,3 @@ def guided_expert(
         aircraft, expert, sample_dt_s=sample_dt_s, schedule=schedule, cache_dir=cache_dir
     )
     return ExpertPilot(ctl, SplitS())
-
-
-@dataclass(frozen=True)
-class ExpertDemoSpec(DemoSpec):
-    """A :class:`~pilotclone.data.demos.DemoSpec` whose expert defaults to ``indi`` (kept for
-    callers written before ``DemoSpec`` had its ``expert`` field)."""
-
-    expert: str = "indi"
-
-
-def with_expert(spec: DemoSpec, expert: str) -> DemoSpec:
-    """``spec`` (as a plain :class:`~pilotclone.data.demos.DemoSpec`) flown by ``expert``."""
-    base = {f.name: getattr(spec, f.name) for f in fields(DemoSpec)}
-    return DemoSpec(**{**base, "expert": check_expert(expert)})
-
-
-def spec_expert(spec: DemoSpec) -> str:
-    """Who flies ``spec`` (its ``expert`` field)."""
-    return spec.expert
-
-
-def generate_expert_demos(
-    spec: DemoSpec,
-    *,
-    workers: int = 1,
-    strict: bool = False,
-    progress: Callable[[int, int], None] | None = None,
-    cache_dir: str | Path | None = None,
-) -> DemoResult:
-    """Fly ``spec``'s expert over its points: :func:`~pilotclone.data.demos.generate_demos`,
-    the one path for every expert (``workers`` processes; the INDI expert's table identified
-    once, or read from the cache in ``cache_dir``). Points that cannot be trimmed are skipped
-    (``strict``: a ``TrimError``), as there."""
-    return generate_demos(
-        spec, workers=workers, strict=strict, progress=progress, cache_dir=cache_dir
-    )

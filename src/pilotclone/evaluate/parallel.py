@@ -99,7 +99,7 @@ def _evaluate_chunk(
     and both trajectories (None when none of them trims) and the skipped points."""
     from pilotclone.aircraft import get_aircraft
     from pilotclone.evaluate.closed_loop import evaluate_pilot, reference_expert, trim_points
-    from pilotclone.policy.runtime import learned_pilot
+    from pilotclone.policy.loading import learned_pilot
 
     ac = get_aircraft(aircraft, xcg=xcg)
     trims, skipped = trim_points(
