@@ -47,6 +47,7 @@ SLOW = (
     "bench dagger",
     "bench server",
     "bench transfer",
+    "bench train",
 )
 #: run elsewhere: tests/executors/test_bench_executors.py (needs Ray, starts its own);
 #: tests/learn/test_transfer.py (need JSBSim); tests/policy/test_ensemble.py;
@@ -195,5 +196,8 @@ def test_benchmarks(policy_file: Path, small_demos: Path) -> None:
     dg = _run(["bench", "dagger", "--policy", str(policy_file), "--demos", str(small_demos)])
     assert dg["runs"] == 56
     assert _run(["bench", "server", "--policy", str(policy_file), "--seconds", "1"])
+    tr = _run(["bench", "train", "--data", str(small_demos), "--batches", "2"])
+    assert {r["network"] for r in tr["rows"]} == {"lstm-ae", "tcn"}
+    assert all(r["windows_per_s"] > 0 for r in tr["rows"])
     pytest.importorskip("jsbsim")
     assert _run(["bench", "transfer", "--policy", str(policy_file), "--demos", "1"])

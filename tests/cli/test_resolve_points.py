@@ -35,9 +35,9 @@ def test_speeds_times_altitudes_speed_major() -> None:
     assert a == [10000.0, 11000.0, 12000.0] * 2
 
 
-def test_speeds_and_altitudes_win_over_a_grid() -> None:
-    p = resolve_points("thesis147", "650", "15000")
-    assert p == TrimPoints([650.0], [15000.0], "custom")
+def test_a_grid_with_speeds_and_altitudes_is_refused() -> None:
+    with pytest.raises(GridSpecError, match="name two sets of trim points; give one"):
+        resolve_points("thesis147", "650", "15000")
 
 
 def test_unknown_grid_names_the_valid_ones() -> None:
@@ -52,7 +52,7 @@ def test_unknown_grid_names_the_valid_ones() -> None:
 @pytest.mark.parametrize(("speeds", "altitudes"), [("700", None), (None, "15000")])
 def test_speeds_without_altitudes_or_the_reverse(speeds, altitudes) -> None:
     with pytest.raises(GridSpecError) as e:
-        resolve_points("thesis56", speeds, altitudes)
+        resolve_points(None, speeds, altitudes)
     assert str(e.value) == "give both --speeds and --altitudes (or a --grid)"
 
 

@@ -103,29 +103,32 @@ class RealtimeBenchResult:
         return d
 
 
-def thesis_size_checkpoint(feature_set: str = "dcm24", seed: int = 0):
-    """A checkpoint of the default (thesis-size) network with seeded random weights and a
-    unit scaler."""
+def thesis_size_checkpoint(feature_set: str = "dcm24", seed: int = 0, network: str = "lstm-ae"):
+    """A checkpoint of the default-size ``network`` with seeded random weights and a unit
+    scaler."""
     import torch
 
     from pilotclone.data.features import feature_names
     from pilotclone.data.windows import MinMaxScaler
-    from pilotclone.policy import CompositeLSTMAutoencoder, PolicyCheckpoint, PolicyConfig
+    from pilotclone.policy import PolicyCheckpoint, PolicyConfig
+    from pilotclone.policy.model import build_model
 
-    cfg = PolicyConfig(feature_set=feature_set)
+    cfg = PolicyConfig(feature_set=feature_set, network=network)
     feats = feature_names(feature_set)
     torch.manual_seed(seed)
-    model = CompositeLSTMAutoencoder(len(feats), cfg)
+    model = build_model(len(feats), cfg)
     scaler = MinMaxScaler(np.zeros(len(feats)), np.ones(len(feats)))
     return PolicyCheckpoint(cfg, feats, scaler, model.state_dict())
 
 
 def _describe(ckpt) -> str:
     c = ckpt.config
-    net = (
-        f"{c.feature_set} ({len(ckpt.features)} features), window {c.window}, encoder "
-        f"{c.encoder_layers}x{c.hidden}, prediction {c.pred_layers}x{c.pred_hidden}"
+    size = (
+        f"{c.hidden} channels, head {c.pred_layers}x{c.pred_hidden}"
+        if c.network == "tcn"
+        else f"encoder {c.encoder_layers}x{c.hidden}, prediction {c.pred_layers}x{c.pred_hidden}"
     )
+    net = f"{c.network}, {c.feature_set} ({len(ckpt.features)} features), window {c.window}, {size}"
     return net if ckpt.members == 1 else f"ensemble of {ckpt.members}: {net}"
 
 
@@ -148,10 +151,11 @@ def run_realtime_benchmark(
     steps: int = 5000,
     warmup: int = 200,
     blocks: int = 10,
+    network: str = "lstm-ae",
 ) -> RealtimeBenchResult:
     """Time ``steps`` steps and forward passes of each backend (in ``blocks`` alternating
     blocks, after ``warmup`` untimed steps); ``policy`` a checkpoint or training run (the
-    seeded thesis-size network of ``feature_set`` when None)."""
+    seeded default-size ``network`` of ``feature_set`` when None)."""
     import torch
 
     from pilotclone.aircraft import F16
@@ -163,7 +167,11 @@ def run_realtime_benchmark(
         raise ValueError(
             f"steps ({steps}) must be >= blocks ({blocks}) >= 1 and warmup ({warmup}) >= 0"
         )
-    ckpt = thesis_size_checkpoint(feature_set) if policy is None else load_checkpoint(policy)
+    ckpt = (
+        thesis_size_checkpoint(feature_set, network=network)
+        if policy is None
+        else load_checkpoint(policy)
+    )
     ac = F16()
     trims = [ac.trim(*TRIM_POINT)]
     x = np.stack([tp.state for tp in trims])

@@ -105,12 +105,15 @@ def bench_realtime(
         str, typer.Option(help="Feature set of the random thesis-size network (no --policy).")
     ] = "dcm24",
     steps: Annotated[int, typer.Option(help="Timed steps per backend.")] = 5000,
+    network: Annotated[
+        str, typer.Option(help="Network of the random network (no --policy): lstm-ae or tcn.")
+    ] = "lstm-ae",
     as_json: AsJson = False,
 ) -> None:
     """Per-step latency at batch 1, one thread: torch against onnxruntime (goal p99 < 0.5 ms)."""
     from pilotclone.bench.realtime import format_realtime_benchmark, run_realtime_benchmark
 
-    r = run_realtime_benchmark(policy=policy, feature_set=features, steps=steps)
+    r = run_realtime_benchmark(policy=policy, feature_set=features, steps=steps, network=network)
     typer.echo(strictjson.dumps(r.as_dict()) if as_json else format_realtime_benchmark(r))
 
 
