@@ -200,3 +200,13 @@ def test_a_window_longer_than_the_runs_is_refused_before_writing(
         r, "error: window 100000 samples is longer than the runs (705 samples); valid: 1..705\n"
     )
     assert not (tmp_path / "t").exists()
+
+
+def test_show_config_checks_until_too(tmp_path: Path) -> None:
+    """``run --until training --show-config`` exited 0 while ``--until training`` is refused."""
+    r = runner.invoke(
+        app, ["run", "--out", str(tmp_path / "r"), "--until", "training", "--show-config"]
+    )
+    assert r.exit_code == 2
+    assert r.output.startswith("error: --until 'training': unknown stage; valid: demos, train")
+    assert not (tmp_path / "r").exists()

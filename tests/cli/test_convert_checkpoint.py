@@ -81,3 +81,38 @@ def test_converting_what_is_not_a_pickled_checkpoint_is_one_line(tmp_path: Path)
 def test_both_paths_are_required() -> None:
     r = runner.invoke(app, ["convert-checkpoint", "old.pt"])
     assert r.exit_code == 2 and "Missing argument" in r.output
+
+
+def test_garbage_and_current_files_are_one_line_errors(tmp_path: Path) -> None:
+    """A garbage file gave a KeyError traceback; a file already in the current format a
+    multi-line torch message suggesting ``weights_only=False``."""
+    import zipfile
+
+    from pilotclone.policy import PolicyCheckpoint
+    from pilotclone.policy.checkpoint import save_checkpoint
+
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(bytes(range(256)) * 4)
+    zipped = tmp_path / "zipped.pt"
+    with zipfile.ZipFile(zipped, "w") as z:
+        z.writestr("archive/version", "3\n")
+    feats = feature_names("thesis18")
+    cfg = PolicyConfig(window=4, hidden=4, pred_hidden=4)
+    torch.manual_seed(0)
+    ck = PolicyCheckpoint(
+        cfg,
+        feats,
+        MinMaxScaler(np.zeros(len(feats)), np.ones(len(feats))),
+        CompositeLSTMAutoencoder(len(feats), cfg).state_dict(),
+    )
+    current = save_checkpoint(ck, tmp_path / "current.pt")
+    for src, says in (
+        (junk, "not a readable pickled checkpoint"),
+        (zipped, "not a readable pickled checkpoint"),
+        (current, "already a safetensors checkpoint (format 2); load it as it is"),
+    ):
+        r = runner.invoke(app, ["convert-checkpoint", str(src), str(tmp_path / "out.pt")])
+        assert r.exit_code == 2, r.output
+        assert r.output.startswith("error: ") and says in r.output
+        assert r.output.count("\n") == 1 and "weights_only" not in r.output
+        assert not (tmp_path / "out.pt").exists()

@@ -93,7 +93,9 @@ def run(
     )
 
     from pilotclone.pipeline import load_config, run_pipeline, to_toml
+    from pilotclone.pipeline.runner import check_until
 
+    check_until(until)  # --show-config or not, an unknown stage is an error
     overrides = list(set_ or [])
     cfg = load_config(profile, config, overrides)  # nothing is written before this passes
     source = f"profile {profile}" + (f", --config {config}" if config else "")

@@ -182,6 +182,13 @@ def config_header(cfg_source: str) -> str:
 # --- the run ------------------------------------------------------------------------------
 
 
+def check_until(until: str | None, stages: Sequence[Stage] | None = None) -> None:
+    """``until`` names a stage of ``stages`` (default :data:`STAGES`), or is None."""
+    names = [s.name for s in (STAGES if stages is None else stages)]
+    if until is not None and until not in names:
+        raise PipelineError(f"--until {until!r}: unknown stage; valid: {', '.join(names)}")
+
+
 def run_pipeline(
     cfg: PipelineConfig,
     out: str | Path,
@@ -198,9 +205,8 @@ def run_pipeline(
     (the header of ``config.toml``)."""
     out = Path(out)
     stages = list(STAGES if stages is None else stages)
+    check_until(until, stages)
     names = [s.name for s in stages]
-    if until is not None and until not in names:
-        raise PipelineError(f"--until {until!r}: unknown stage; valid: {', '.join(names)}")
     rep = reporter or Reporter()
     check_run_folder(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -575,6 +575,21 @@ _LEGACY_KEYS = frozenset(
 )
 
 
+def _is_safetensors(path: Path) -> bool:
+    """Whether ``path`` starts as a safetensors file: an 8-byte little-endian header length
+    that fits the file, then a JSON object."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(9)
+            size = path.stat().st_size
+    except OSError:
+        return False
+    if len(head) < 9:
+        return False
+    (n,) = struct.unpack("<Q", head[:8])
+    return 0 < n <= size - 8 and head[8:9] == b"{"
+
+
 def convert_legacy_checkpoint(src: str | Path, dst: str | Path) -> Path:
     """Rewrite a pickled (``torch.save``, format 1) checkpoint ``src`` as format 2 at ``dst``.
 
@@ -585,12 +600,28 @@ def convert_legacy_checkpoint(src: str | Path, dst: str | Path) -> Path:
     converted run can be resumed. Returns ``dst``.
     """
     src = Path(src)
+    if _is_safetensors(src):
+        raise CheckpointError(
+            f"{src}: not converted: already a safetensors checkpoint (format "
+            f"{FORMAT_VERSION}); load it as it is"
+        )
     try:
         blob = torch.load(src, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, OSError) as e:
+    except (  # a damaged zip reads as KeyError, a damaged pickle as any of the others
+        pickle.UnpicklingError,
+        zipfile.BadZipFile,
+        RuntimeError,
+        EOFError,
+        OSError,
+        KeyError,
+        ValueError,
+        TypeError,
+        AttributeError,
+        IndexError,
+    ) as e:
         raise CheckpointError(
             f"{src}: not converted: not a readable pickled checkpoint, or it holds objects "
-            f"other than tensors and plain data ({type(e).__name__}: {e})"
+            f"other than tensors and plain data ({type(e).__name__})"
         ) from None
     if not isinstance(blob, dict) or blob.get("kind") != KIND:
         raise CheckpointError(f"{src}: not converted: not a pilotclone policy checkpoint")
