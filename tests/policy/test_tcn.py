@@ -226,3 +226,25 @@ def test_export_refuses_an_opset_it_cannot_write(tmp_path: Path, opset: int) -> 
     assert r.output.startswith(f"error: opset {opset} cannot be exported; valid: 18..")
     assert r.output.count("\n") == 1
     assert not (tmp_path / "p.onnx").exists()
+
+
+def test_weight_averaging_resumes_where_it_stopped(small_demos: Path, tmp_path: Path) -> None:
+    """With ``ema`` the kept weights are the average, and a resumed run ends where an
+    uninterrupted one ends (the raw weights and the average both travel in last.pt)."""
+    import dataclasses
+
+    ac = F16()
+    cfg = dataclasses.replace(CFG, max_epochs=3, ema=0.9)
+    train(small_demos, tmp_path / "whole", cfg, ac.control_limits)
+    train(small_demos, tmp_path / "cut", cfg, ac.control_limits, stop_after_epochs=1)
+    train(small_demos, tmp_path / "cut", cfg, ac.control_limits, resume=True)
+    a = load_checkpoint(tmp_path / "whole" / "checkpoints" / "last.pt").state_dict
+    b = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt").state_dict
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # the average is not the raw weights
+    plain = dataclasses.replace(cfg, ema=0.0)
+    train(small_demos, tmp_path / "plain", plain, ac.control_limits)
+    c = load_checkpoint(tmp_path / "plain" / "checkpoints" / "last.pt").state_dict
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+    with pytest.raises(ValueError, match=r"ema must lie in \[0, 1\)"):
+        PolicyConfig(ema=1.0)

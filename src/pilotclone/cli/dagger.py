@@ -135,6 +135,13 @@ def dagger(
         float,
         typer.Option(help="Draw weight of the newest round's windows (1: all alike); 1..1000."),
     ] = 1.0,
+    ema: Annotated[
+        float | None,
+        typer.Option(
+            help="Retraining: keep the moving average of the weights, this decay per step "
+            "(0: off; default: the starting policy's own)."
+        ),
+    ] = None,
     select: Annotated[
         str,
         typer.Option(
@@ -207,6 +214,7 @@ def dagger(
         lr=lr,
         window_budget=window_budget,
         newest_weight=newest_weight,
+        ema=ema,
         select=select,
         warm_start=not from_scratch,
         seed=seed,

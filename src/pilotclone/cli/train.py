@@ -38,6 +38,10 @@ def train(
             "nor run, about 2.5x cheaper)."
         ),
     ] = 0.1,
+    ema: Annotated[
+        float,
+        typer.Option(help="Keep the moving average of the weights, this decay per step (0: off)."),
+    ] = 0.0,
     chunk: Annotated[int, typer.Option(help="tcn: consecutive windows per training chunk.")] = 64,
     seed: Seed = 0,
     include_failed: Annotated[
@@ -72,6 +76,7 @@ def train(
         batch_size=batch_size,
         lr=lr,
         chunk=chunk,
+        ema=ema,
         recon_weight=recon_weight,
         seed=seed,
         include_failed=include_failed,

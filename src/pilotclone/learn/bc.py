@@ -26,6 +26,7 @@ config or data, a DAgger loop, a policy) is refused rather than mixed with.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -160,6 +161,37 @@ def _errors(
         return (model.act(x) - y) ** 2, torch.zeros(())
     pred, rec = model(x)
     return (pred - y) ** 2, ((rec - torch.flip(x, dims=[1])) ** 2).mean()
+
+
+class EmaWeights:
+    """An exponential moving average of a model's floating-point weights, ``decay`` per
+    optimiser step (Polyak averaging; an epoch's last steps then move the kept weights by a
+    small share, so epochs flown one after another differ less)."""
+
+    def __init__(self, model: torch.nn.Module, decay: float) -> None:
+        self.decay = decay
+        self._avg = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        self._copy = copy.deepcopy(model)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        for k, v in model.state_dict().items():
+            if v.dtype.is_floating_point:
+                self._avg[k].mul_(self.decay).add_(v.detach(), alpha=1.0 - self.decay)
+            else:
+                self._avg[k].copy_(v)
+
+    def model(self) -> torch.nn.Module:
+        """A model holding the averaged weights (the same object each call)."""
+        self._copy.load_state_dict(self._avg)
+        self._copy.eval()
+        return self._copy
+
+    def state(self) -> dict[str, torch.Tensor]:
+        return {k: v.clone() for k, v in self._avg.items()}
+
+    def load(self, state: dict[str, torch.Tensor]) -> None:
+        self._avg = {k: v.clone() for k, v in state.items()}
 
 
 def shares_windows(model) -> bool:
@@ -354,6 +386,9 @@ def train(
     model = build_model(runs.features.shape[-1], config)
     if init is not None:
         model.load_state_dict(init.state_dict)
+    # the exponential moving average of the weights (config.ema > 0): what is validated,
+    # scored and saved; the optimiser steps the raw weights
+    ema = EmaWeights(model, config.ema) if config.ema > 0 else None
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     gen = torch.Generator().manual_seed(config.seed)
     metrics_path = out / "metrics.jsonl"
@@ -395,6 +430,9 @@ def train(
         opt.load_state_dict(blob["optimizer"])
         gen.set_state(blob["generator"])
         torch.set_rng_state(blob["torch_rng"])
+        if ema is not None:
+            ema.load(blob["ema"])
+            model.load_state_dict(blob["raw"])
         st = blob["train_state"]
         epoch, best_val, best_epoch, bad_epochs = (
             st["epoch"],
@@ -467,11 +505,14 @@ def train(
             opt.zero_grad()
             loss.backward()
             opt.step()
+            if ema is not None:
+                ema.update(model)
             tot += per_act.detach().double() * k
             n += k
         epoch += 1
         done_this_call += 1
-        val = evaluate_windows(model, ws_va, config)
+        flying = model if ema is None else ema.model()
+        val = evaluate_windows(flying, ws_va, config)
         improved = val["loss"] < best_val
         if improved:
             best_val, best_epoch, bad_epochs = val["loss"], epoch, 0
@@ -490,7 +531,7 @@ def train(
             config,
             feature_names(config.feature_set),
             scaler,
-            {k: v.clone() for k, v in model.state_dict().items()},
+            {k: v.clone() for k, v in flying.state_dict().items()},
             aircraft=str(context["aircraft"]),
             training={**training_meta, "epoch": epoch},
             context=dict(context),
@@ -528,6 +569,15 @@ def train(
                 "optimizer": opt.state_dict(),
                 "generator": gen.get_state(),
                 "torch_rng": torch.get_rng_state(),
+                # with averaging the file's weights are the average: the raw ones go along
+                **(
+                    {}
+                    if ema is None
+                    else {
+                        "ema": ema.state(),
+                        "raw": {k: v.clone() for k, v in model.state_dict().items()},
+                    }
+                ),
                 "train_state": state,
             },
         )

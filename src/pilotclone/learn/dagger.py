@@ -145,6 +145,8 @@ class DaggerConfig:
     window_budget: int | None = None
     #: the newest round's draw weight against the older rounds' and the demonstrations' 1
     newest_weight: float = 1.0
+    #: the retrainings' weight averaging (None: the starting policy's own; PolicyConfig.ema)
+    ema: float | None = None
     #: which epoch of a retraining is kept: ``closed-loop`` (the pure learned pilot's success
     #: on the training grid, flown after every epoch) or ``validation`` (the lowest MSE)
     select: str = "closed-loop"
@@ -195,6 +197,8 @@ class DaggerConfig:
                 f"window_budget must be an integer >= 1 (windows per retraining epoch), or unset "
                 f"for every window, got {self.window_budget!r}"
             )
+        if self.ema is not None and not 0.0 <= self.ema < 1.0:
+            raise DaggerError(f"ema must lie in [0, 1), got {self.ema}")
         if not 1.0 <= self.newest_weight <= 1000.0:
             raise DaggerError(f"newest_weight must lie in [1, 1000], got {self.newest_weight}")
         if self.lr is not None and not 0.0 < self.lr < float("inf"):
@@ -599,6 +603,7 @@ def run_dagger(
             ),
             epoch_windows=cfg.window_budget,
             newest_weight=cfg.newest_weight,
+            ema=current.config.ema if cfg.ema is None else cfg.ema,
             # closed-loop selection flies every epoch: no early stop on the validation loss,
             # which does not rank closed-loop flights (it stopped a measured retraining at
             # epoch 6 of 10, its best flight at epoch 2)

@@ -80,6 +80,9 @@ class PolicyConfig:
     #: times the others'
     epoch_windows: int | None = None
     newest_weight: float = 1.0
+    #: the kept weights are an exponential moving average of the trained ones, ``ema`` per
+    #: optimiser step (0: the trained weights themselves, the thesis)
+    ema: float = 0.0
 
     def __post_init__(self) -> None:
         if self.network not in NETWORKS:
@@ -112,6 +115,8 @@ class PolicyConfig:
             raise ValueError(
                 f"PolicyConfig.newest_weight must lie in [1, 1000], got {self.newest_weight}"
             )
+        if not (0.0 <= self.ema < 1.0):
+            raise ValueError(f"PolicyConfig.ema must lie in [0, 1), got {self.ema}")
         if not self.recon_weight >= 0 or not self.lr > 0:
             raise ValueError("PolicyConfig: recon_weight must be >= 0 and lr > 0")
         if not (0.0 <= self.limit_weight < float("inf")):
