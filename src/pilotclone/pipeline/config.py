@@ -128,6 +128,8 @@ class TrainSection:
     chunk: int = option(64, "tcn: consecutive windows per training chunk", low=1, high=705)
     recon_weight: float = option(0.1, "lstm-ae: reconstruction loss weight (0: no decoder "
                                  "pass)", low=0.0, high=1000.0)  # fmt: skip
+    ema: float = option(0.0, "keep the moving average of the weights, this decay per step "
+                        "(0: off)", low=0.0, high=0.9999)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -182,6 +184,8 @@ class DaggerSection:
                                 "(0: every window)", low=0, high=100_000_000)  # fmt: skip
     newest_weight: float = option(1.0, "draw weight of the newest round's windows", low=1.0,
                                   high=1000.0)  # fmt: skip
+    ema: float = option(-1.0, "retraining: moving-average decay of the weights (-1: the "
+                        "trained policy's own, 0: off)", low=-1.0, high=0.9999)  # fmt: skip
     select: str = option("closed-loop", "epoch kept from each retraining",
                          choices=("closed-loop", "validation"))  # fmt: skip
     from_scratch: bool = option(False, "retrain from scratch instead of a warm start")

@@ -139,6 +139,7 @@ def policy_config(ctx: StageContext) -> Any:
         limit_weight=t.limit_weight,
         chunk=t.chunk,
         recon_weight=t.recon_weight,
+        ema=t.ema,
     )
 
 
@@ -229,6 +230,7 @@ def dagger_config(ctx: StageContext, method: str | None = None) -> Any:
         max_epochs=d.epochs,
         window_budget=d.window_budget or None,  # 0: every window
         newest_weight=d.newest_weight,
+        ema=None if d.ema < 0 else d.ema,  # -1: the trained policy's own
         select=d.select,
         warm_start=not d.from_scratch,
         train_grid=d.train_grid,
