@@ -93,6 +93,16 @@ def test_limit_dart_profile_is_the_measured_loop() -> None:
     assert c.ensemble.members == 1 and c.baselines.methods == ()
 
 
+def test_tcn_profile_is_the_measured_loop() -> None:
+    # docs/results.md "Networks": the limit-dart loop with the causal convolution (chunks of
+    # 8, 1,024 windows a batch) and averaged weights in its retrainings
+    c, ld = load_config("tcn"), load_config("limit-dart")
+    assert c.demos == ld.demos and c.critical == ld.critical
+    assert c.train == replace(ld.train, network="tcn", chunk=8, batch_size=1024, max_epochs=60,
+                              patience=10)  # fmt: skip
+    assert c.dagger == replace(ld.dagger, ema=0.995, iterations=2)
+
+
 def test_robust_profile_is_the_measured_loop() -> None:
     # README "Rounds in turbulence: the robust pilot": the limit-dart loop on the 7.5-g INDI
     # expert with its rounds in moderate turbulence, two iterations, three members as one
@@ -104,7 +114,9 @@ def test_robust_profile_is_the_measured_loop() -> None:
     assert c.robustness.disturbances == ("offsets", "turbulence-moderate")
 
 
-@pytest.mark.parametrize("profile", ["quick", "thesis", "ensemble", "dart", "limit-dart", "robust"])
+@pytest.mark.parametrize(
+    "profile", ["quick", "thesis", "ensemble", "dart", "limit-dart", "robust", "tcn"]
+)
 def test_toml_round_trip(profile: str, tiny: Path) -> None:
     for cfg in (load_config(profile), load_config(profile, tiny)):
         text = to_toml(cfg, "header\nline two")
@@ -218,7 +230,7 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
          "[1, 100]"),
         (["--config", "missing.toml"], "--config missing.toml: no such file"),
         (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble, dart, "
-         "limit-dart, robust"),
+         "limit-dart, robust, tcn"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
     ],
 )  # fmt: skip

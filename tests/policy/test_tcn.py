@@ -248,3 +248,23 @@ def test_weight_averaging_resumes_where_it_stopped(small_demos: Path, tmp_path: 
     assert not all(torch.equal(a[k], c[k]) for k in a)
     with pytest.raises(ValueError, match=r"ema must lie in \[0, 1\)"):
         PolicyConfig(ema=1.0)
+
+
+def test_transfer_of_the_tcn_opens_its_last_block_and_head(small_demos: Path) -> None:
+    from pilotclone.learn.transfer import fine_tune
+
+    feats = feature_names("thesis18")
+    torch.manual_seed(4)
+    runs = load_runs(small_demos, "thesis18", F16().control_limits)
+    src = PolicyCheckpoint(
+        CFG, feats, MinMaxScaler.fit(runs.features), build_model(len(feats), CFG).state_dict()
+    )
+    res = fine_tune(src, runs, mode="transfer", lr=1e-3, epochs=2)
+    last = len(tcn_dilations(CFG.window)) - 1
+    dense = {f"dense.{i}.{w}" for i in range(CFG.pred_layers) for w in ("weight", "bias")}
+    open_ = {f"convs.{last}.weight", f"convs.{last}.bias", f"mixes.{last}.weight",
+             f"mixes.{last}.bias", "head.weight", "head.bias", *dense}  # fmt: skip
+    assert set(res.trainable) == open_
+    after = res.checkpoint.state_dict
+    for k, before in src.state_dict.items():
+        assert torch.equal(before, after[k]) == (k not in open_), k

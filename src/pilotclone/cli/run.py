@@ -54,7 +54,8 @@ def run(
     profile: Annotated[
         str,
         typer.Option(
-            help="Built-in profile: quick (make run), thesis, ensemble, dart, limit-dart or robust."
+            help="Built-in profile: quick (make run), thesis, ensemble, dart, limit-dart, "
+            "robust or tcn."
         ),
     ] = "quick",
     config: Annotated[

@@ -42,6 +42,7 @@ PROFILES: dict[str, str] = {
     "dart": "dart.toml",
     "limit-dart": "limit-dart.toml",
     "robust": "robust.toml",
+    "tcn": "tcn.toml",
 }
 #: Largest seed accepted (numpy and torch seeds are 32-bit here).
 MAX_SEED = 2**31 - 1
