@@ -197,7 +197,7 @@ def test_benchmarks(policy_file: Path, small_demos: Path) -> None:
     assert dg["runs"] == 56
     assert _run(["bench", "server", "--policy", str(policy_file), "--seconds", "1"])
     tr = _run(["bench", "train", "--data", str(small_demos), "--batches", "2"])
-    assert {r["network"] for r in tr["rows"]} == {"lstm-ae", "tcn"}
+    assert {r["network"] for r in tr["rows"]} == {"lstm-ae", "tcn", "tcn 8/1024"}
     assert all(r["windows_per_s"] > 0 for r in tr["rows"])
     pytest.importorskip("jsbsim")
     assert _run(["bench", "transfer", "--policy", str(policy_file), "--demos", "1"])

@@ -100,11 +100,19 @@ def _measure(
     return windows / parts.sum(), tuple(parts / parts.sum())
 
 
+#: What is measured: a label and the :class:`PolicyConfig` options beside the feature set (the
+#: networks at their defaults, and the ``tcn`` as the ``tcn`` profile trains it).
+VARIANTS: tuple[tuple[str, dict], ...] = (
+    *((net, {"network": net}) for net in NETWORKS),
+    ("tcn 8/1024", {"network": "tcn", "chunk": 8, "batch_size": 1024}),
+)
+
+
 def run_train_benchmark(
     demos: str | Path | None = None,
     *,
     feature_set: str = "dcm20",
-    networks: tuple[str, ...] = NETWORKS,
+    variants: tuple[tuple[str, dict], ...] = VARIANTS,
     threads: tuple[int, ...] = (1, 2),
     aggregate_copies: int = 9,
     batches_per_measure: int = 30,
@@ -134,15 +142,16 @@ def run_train_benchmark(
         for data, ws in sets.items():
             for th in threads:
                 ref = None
-                for net in networks:
-                    cfg = PolicyConfig(network=net, feature_set=feature_set)
+                for label, opts in variants:
+                    cfg = PolicyConfig(feature_set=feature_set, **opts)
+                    net = cfg.network
                     n = batches_per_measure if net == "lstm-ae" else 4 * batches_per_measure
                     rate, sh = _measure(net, ws, runs.features.shape[-1], cfg, th, n, warmup)
                     if net == "lstm-ae":
                         ref = rate
                     result.rows.append(
                         TrainSpeed(
-                            net,
+                            label,
                             data,
                             th,
                             len(ws),
@@ -160,14 +169,15 @@ def run_train_benchmark(
 def format_train_benchmark(r: TrainBenchResult) -> str:
     lines = [
         f"training speed, features {r.feature_set}, window {r.window}, {r.batch_size} windows "
-        "per batch (tcn: chunks of consecutive windows adding up to it)",
-        f"{'network':<8} {'data':<30} {'thr':>3} {'windows/s':>10} {'s/epoch':>8} "
+        "per batch (tcn: chunks of 64 consecutive windows adding up to it; tcn 8/1024: chunks "
+        "of 8, 1,024 windows a batch, as the tcn profile trains)",
+        f"{'network':<11} {'data':<30} {'thr':>3} {'windows/s':>10} {'s/epoch':>8} "
         f"{'load':>5} {'fwd':>5} {'bwd':>5} {'step':>5} {'x lstm-ae':>9}",
     ]
     for s in r.rows:
         ratio = "" if s.ratio_to_lstm_ae is None else f"{s.ratio_to_lstm_ae:.1f}x"
         lines.append(
-            f"{s.network:<8} {s.data:<30} {s.threads:>3} {s.windows_per_s:>10,.0f} "
+            f"{s.network:<11} {s.data:<30} {s.threads:>3} {s.windows_per_s:>10,.0f} "
             f"{s.seconds_per_epoch:>8.1f} {s.share_load:>5.0%} {s.share_forward:>5.0%} "
             f"{s.share_backward:>5.0%} {s.share_step:>5.0%} {ratio:>9}"
         )
