@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +67,7 @@ def _demos(folder: Path) -> Path:
 
 
 def _measure(
-    network: str, ws: WindowSet, n_features: int, cfg: PolicyConfig, threads: int, n: int, warm: int
+    ws: WindowSet, n_features: int, cfg: PolicyConfig, threads: int, n: int, warm: int
 ) -> tuple[float, tuple[float, float, float, float]]:
     """Windows per second and the (load, forward, backward, step) seconds of ``n`` batches."""
     torch.set_num_threads(threads)
@@ -126,14 +126,14 @@ def run_train_benchmark(
     agg = Runs.concat(
         [runs]
         + [
-            Runs(**{**runs.__dict__, "rounds": np.full(runs.n_runs, k, dtype=np.int32)})
+            replace(runs, rounds=np.full(runs.n_runs, k, dtype=np.int32))
             for k in range(aggregate_copies - 1)
         ]
     )
     scaler = MinMaxScaler.fit(runs.features[runs.mask])
     base = PolicyConfig(feature_set=feature_set)
     sets = {
-        f"thesis56 ({runs.n_targets:,} windows)": WindowSet.build(runs, scaler, base.window),
+        f"demos ({runs.n_targets:,} windows)": WindowSet.build(runs, scaler, base.window),
         f"aggregate ({agg.n_targets:,} windows)": WindowSet.build(agg, scaler, base.window),
     }
     result = TrainBenchResult(feature_set, base.window, base.batch_size)
@@ -146,7 +146,7 @@ def run_train_benchmark(
                     cfg = PolicyConfig(feature_set=feature_set, **opts)
                     net = cfg.network
                     n = batches_per_measure if net == "lstm-ae" else 4 * batches_per_measure
-                    rate, sh = _measure(net, ws, runs.features.shape[-1], cfg, th, n, warmup)
+                    rate, sh = _measure(ws, runs.features.shape[-1], cfg, th, n, warmup)
                     if net == "lstm-ae":
                         ref = rate
                     result.rows.append(

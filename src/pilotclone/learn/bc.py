@@ -30,7 +30,7 @@ import copy
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +80,8 @@ class WindowSet:
     weights: torch.Tensor | None = None
     #: the round of each target's run (N,): -1 the demonstrations, 0.. the DAgger rounds
     rounds: torch.Tensor | None = None
+    #: (chunk length, extended data, target of each row) of :meth:`_extended`, built once
+    _ext_cache: tuple | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def build(
@@ -131,16 +133,15 @@ class WindowSet:
     def _extended(self, length: int) -> tuple[torch.Tensor, torch.Tensor]:
         """The data with ``length`` zero rows in front and ``length + window`` behind, and
         for every row of it the index of the target whose window starts there (-1: none)."""
-        key = ("_ext", length)
-        cached = getattr(self, "_ext_cache", None)
-        if cached is not None and cached[0] == key:
+        cached = self._ext_cache
+        if cached is not None and cached[0] == length:
             return cached[1], cached[2]
         n, f = self.data.shape
         data = torch.zeros((n + 2 * length + self.window, f), dtype=self.data.dtype)
         data[length : length + n] = self.data
         tid = torch.full((data.shape[0],), -1, dtype=torch.int64)
         tid[self.starts + length] = torch.arange(len(self))
-        self._ext_cache = (key, data, tid)
+        self._ext_cache = (length, data, tid)
         return data, tid
 
     def chunk_batch(self, begins: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
