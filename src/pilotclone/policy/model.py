@@ -292,10 +292,10 @@ class TCNStream:
             return t.detach().numpy().astype(np.float32, copy=True)
 
         self._w_in, self._b_in = np32(net.inp.weight[..., 0]).T, np32(net.inp.bias)
+        # each block's two taps as one (2C, C) matrix over [input at t - d, input at t]
         self._taps = [
             (
-                np32(conv.weight[..., 0]).T,
-                np32(conv.weight[..., 1]).T,
+                np.concatenate([np32(conv.weight[..., 0]).T, np32(conv.weight[..., 1]).T]),
                 np32(conv.bias),
                 np32(mix.weight[..., 0]).T,
                 np32(mix.bias),
@@ -315,12 +315,20 @@ class TCNStream:
 
     @staticmethod
     def _elu(x: np.ndarray) -> np.ndarray:
-        return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+        """ELU of ``x``, in place: max(x, 0) + expm1(min(x, 0))."""
+        neg = np.minimum(x, 0.0)
+        np.expm1(neg, out=neg)
+        np.maximum(x, 0.0, out=x)
+        x += neg
+        return x
 
     def _head(self, h: np.ndarray) -> np.ndarray:
         for w, b in self._dense:
-            h = self._elu(h @ w + b)
-        raw = h @ self._head_w + self._head_b
+            h = h @ w
+            h += b
+            h = self._elu(h)
+        raw = h @ self._head_w
+        raw += self._head_b
         raw[:, 0] = 0.5 * (1.0 + np.tanh(0.5 * raw[:, 0]))  # the sigmoid, without overflow
         raw[:, 1:] = np.tanh(raw[:, 1:])
         return raw
@@ -332,13 +340,19 @@ class TCNStream:
             self._step(features)
 
     def _step(self, features: np.ndarray) -> None:
-        h = features @ self._w_in + self._b_in
-        for i, (w_old, w_new, b, w_mix, b_mix) in enumerate(self._taps):
+        # numpy calls on (B, 64) arrays cost about their call overhead at batch 1: the step
+        # is written for few calls (one matmul over both taps, in-place adds)
+        h = features @ self._w_in
+        h += self._b_in
+        for i, (w_taps, b, w_mix, b_mix) in enumerate(self._taps):
             buf, p = self.bufs[i], self.ptr[i]
-            y = self._elu(buf[p] @ w_old + h @ w_new + b)
+            y = np.concatenate((buf[p], h), axis=1) @ w_taps
+            y += b
             buf[p] = h  # the oldest input (t - d) read, this sample's stored in its place
             self.ptr[i] = (p + 1) % buf.shape[0]
-            h = h + y @ w_mix + b_mix
+            z = self._elu(y) @ w_mix
+            z += b_mix
+            h = h + z
         self._out = self._head(h)
 
     def commands(self) -> np.ndarray:
