@@ -16,7 +16,7 @@ from pilotclone.sim.grids import GridSpecError
 
 runner = CliRunner()
 GRIDS = "error: unknown grid 'big'; valid: thesis56, thesis147, heldout72, random:N[:SEED]\n"
-AIRCRAFT = "error: unknown aircraft 'f99'; valid: f16\n"
+AIRCRAFT = "error: unknown aircraft 'f99'; valid: f16, jsbsim:NAME[:stick|surface]\n"
 
 
 def _one_line_error(r, expected: str) -> None:

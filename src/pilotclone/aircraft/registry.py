@@ -99,7 +99,7 @@ def get_aircraft(name: str, **options: Any) -> Aircraft:
         opts["mode"] = opts.get("mode", mode)
         return JSBSimAircraft(model, **opts)
     if key not in _FACTORIES:
-        raise UnknownNameError("aircraft", name, aircraft_names())
+        raise UnknownNameError("aircraft", name, [*aircraft_names(), JSBSIM_PATTERN])
     entry = _FACTORIES[key]
     return entry.factory(**_options(name, entry.options, options))
 

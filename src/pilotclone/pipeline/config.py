@@ -499,7 +499,7 @@ def check(cfg: PipelineConfig) -> PipelineConfig:
 def _check_aircraft_name(name: str) -> None:
     """An aircraft name :func:`~pilotclone.aircraft.get_aircraft` knows (a JSBSim name is
     resolved against the package's aircraft without loading it)."""
-    from pilotclone.aircraft import aircraft_names
+    from pilotclone.aircraft.registry import JSBSIM_PATTERN, aircraft_names
     from pilotclone.errors import UnknownNameError
 
     if name.strip().lower().startswith("jsbsim:"):
@@ -507,7 +507,7 @@ def _check_aircraft_name(name: str) -> None:
 
         parse_jsbsim_name(name)
     elif name.strip().lower() not in aircraft_names():
-        raise UnknownNameError("aircraft", name, [*aircraft_names(), "jsbsim:NAME[:MODE]"])
+        raise UnknownNameError("aircraft", name, [*aircraft_names(), JSBSIM_PATTERN])
 
 
 def grid_points_of(grid: str, key: str = "grid") -> Any:
