@@ -34,3 +34,16 @@ class SimulationDivergedError(PilotcloneError, FloatingPointError):
     def __init__(self, message: str, rows: list[int] | None = None) -> None:
         super().__init__(message)
         self.rows = list(rows or [])
+
+
+def differing_keys(old: dict, new: dict, limit: int = 4) -> str:
+    """The keys on which two flat dicts differ, as ``key: old -> new`` (at most ``limit``,
+    then how many more): what a refused ``--resume`` names instead of both dicts."""
+    keys = sorted(set(old) | set(new), key=str)
+    diff = [
+        f"{k}: {old.get(k, '(unset)')!r} -> {new.get(k, '(unset)')!r}"
+        for k in keys
+        if old.get(k, "(unset)") != new.get(k, "(unset)")
+    ]
+    more = f" and {len(diff) - limit} more" if len(diff) > limit else ""
+    return "; ".join(diff[:limit]) + more

@@ -160,7 +160,7 @@ def test_a_run_recorded_before_a_config_key_existed_resumes(small_demos: Path, t
     for k in ("limit_weight", "limit_weight_from_g"):
         del meta["config"][k]
     (out / "config.json").write_text(json.dumps(meta))
-    with pytest.raises(TrainingError, match="different config"):
+    with pytest.raises(TrainingError, match=r"different config \(limit_weight: 0.0 -> 2.0\)"):
         train(small_demos, out, dataclasses.replace(CFG, limit_weight=2.0), lim, resume=True)
     train(small_demos, out, CFG, lim, resume=True)
     assert len(read_metrics(out)) == CFG.max_epochs

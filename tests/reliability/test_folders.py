@@ -121,7 +121,9 @@ def test_a_loop_into_another_runs_folder_is_refused(
     with pytest.raises(DaggerError, match=rf"{loop}: already holds a DAgger loop"):
         run_dagger(train_ref.folder, demos_ref.folder, loop, cfg)
     other = DaggerConfig(**{**TINY_DAGGER, "limit_dps": 30.0})
-    with pytest.raises(DaggerError, match="another request than the loop started with"):
+    with pytest.raises(
+        DaggerError, match=r"another request than the loop started with \(limit_dps: .* -> 30.0\)"
+    ):
         run_dagger(train_ref.folder, demos_ref.folder, loop, other, resume=True)
     assert snapshot(loop) == before
 

@@ -52,7 +52,7 @@ from pilotclone.data.windows import (
     split_runs,
     window_index,
 )
-from pilotclone.errors import PilotcloneError
+from pilotclone.errors import PilotcloneError, differing_keys
 from pilotclone.policy.checkpoint import (
     CheckpointError,
     PolicyCheckpoint,
@@ -407,10 +407,12 @@ def train(
         if not last.is_file():
             raise TrainingError(f"{out}: nothing to resume (no checkpoints/last.pt)")
         blob = read_blob(last)
-        if _stored_config(blob["config"]) != config.to_dict():
+        stored = _stored_config(blob["config"])
+        if stored != config.to_dict():
             raise TrainingError(
-                f"{out}: --resume with a different config; the run was trained with "
-                f"{blob['config']}"
+                f"{out}: --resume with a different config ("
+                + differing_keys(stored, config.to_dict())
+                + "); resume with the run's own options or train into a new --out"
             )
         if started is None:
             raise TrainingError(f"{out}: checkpoints/last.pt without the run's config.json")

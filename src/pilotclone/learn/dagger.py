@@ -68,7 +68,7 @@ from pilotclone.data.files import (
     trajectory_table,
     write_table_atomic,
 )
-from pilotclone.errors import PilotcloneError, UnknownNameError
+from pilotclone.errors import PilotcloneError, UnknownNameError, differing_keys
 from pilotclone.evaluate.closed_loop import evaluate_pilot, expert_reference, trim_points
 from pilotclone.learn.bc import TrainingError, read_metrics, train
 from pilotclone.maneuvers import SplitS, assess_split_s
@@ -554,7 +554,11 @@ def run_dagger(
         oc, nc = {**DaggerConfig().to_dict(), **old["config"]}, cfg.to_dict()
         oc.pop("iterations"), nc.pop("iterations")
         if keep != now or oc != nc:
-            raise DaggerError(f"{out}: --resume with another request than the loop started with")
+            raise DaggerError(
+                f"{out}: --resume with another request than the loop started with ("
+                + differing_keys({**keep, **oc}, {**now, **nc})
+                + "); continue it as it was or choose another --out"
+            )
     elif out.exists() and any(out.iterdir()):
         raise DaggerError(f"{out}: exists and is not a DAgger loop folder; choose another --out")
     else:
