@@ -30,30 +30,19 @@ from pilotclone.pipeline.stages import STAGES
 DOCS = Path(__file__).parents[2] / "docs" / "pipeline.md"
 
 
-def test_quick_is_what_make_run_ran() -> None:
-    """The Makefile's chain before `pilotclone run`: thesis56 demonstrations, dcm20 with
-    train's defaults, the critical error from 600/750/900 x 10,000/15,000/20,000 ft with 5
-    bisection steps, 3 Limit-DAgger iterations of 10 epochs, evaluation on thesis56 and
-    heldout72."""
-    from pilotclone.learn.dagger import DaggerConfig
-    from pilotclone.policy import PolicyConfig
-
-    c = load_config("quick")
-    assert c.demos.grid == "thesis56" and c.train.features == "dcm20"
-    pc = PolicyConfig()
-    for f in fields(TrainSection):
-        if f.name != "features":
-            assert getattr(c.train, f.name) == getattr(pc, f.name), f.name
-    assert (c.critical.grid, c.critical.iterations) == ("600,750,900@10000,15000,20000", 5)
-    dc = DaggerConfig()
-    assert (c.dagger.method, c.dagger.iterations, c.dagger.epochs) == ("limit", 3, 10)
-    assert (c.dagger.hand_back, c.dagger.margin, c.dagger.select) == (
-        dc.hand_back,
-        dc.margin,
-        dc.select,
-    )
-    assert c.dagger.recovery_limit_dps == dc.recovery_limit_dps
+def test_quick_is_the_default_loop() -> None:
+    """docs/results.md "The default loop": the tcn profile's loop (the 8-g expert's thesis56
+    demonstrations, the causal convolution on dcm20, three limit+dart iterations with
+    averaged weights at the 26-deg/s gate) with the critical error from 600/750/900 x
+    10,000/15,000/20,000 ft, two worker processes, the light robustness table."""
+    c, t = load_config("quick"), load_config("tcn")
+    assert c.demos == replace(t.demos, workers=2) and c.train == t.train
+    assert (c.train.network, c.train.features) == ("tcn", "dcm20")
+    assert c.critical == replace(t.critical, grid="600,750,900@10000,15000,20000", workers=2)
+    assert c.dagger == t.dagger
+    assert (c.dagger.method, c.dagger.iterations, c.dagger.limit_dps) == ("limit+dart", 3, 26.0)
     assert c.evaluate.grids == ("thesis56", "heldout72") and c.baselines.methods == ()
+    assert c.ensemble.members == 1  # a single network
 
 
 def test_thesis_profile_is_the_thesis_setup() -> None:
@@ -100,7 +89,7 @@ def test_tcn_profile_is_the_measured_loop() -> None:
     assert c.demos == ld.demos and c.critical == ld.critical
     assert c.train == replace(ld.train, network="tcn", chunk=8, batch_size=1024, max_epochs=60,
                               patience=10)  # fmt: skip
-    assert c.dagger == replace(ld.dagger, ema=0.995, iterations=2)
+    assert c.dagger == replace(ld.dagger, ema=0.995)
 
 
 def test_robust_profile_is_the_measured_loop() -> None:
