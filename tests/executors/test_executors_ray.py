@@ -193,3 +193,48 @@ def test_expert_evaluation_on_ray_equals_the_local_one(local_ray: None) -> None:
     on_ray = runner.invoke(app, [*args, "--executor", "ray"])
     assert one.exit_code == on_ray.exit_code == 0, on_ray.output
     assert json.loads(on_ray.output) == json.loads(one.output)
+
+
+def test_ensemble_members_on_ray_equal_the_same_loops_on_a_local_pool(
+    local_ray: None, tmp_path: Path
+) -> None:
+    """A two-seed run (members 1 and 2 of a three-member ensemble, one loop per task) on Ray
+    and on a local pool of two processes: the same verdicts, the same figures within 1e-6
+    relative (docs/executors.md), each member's folder written as a member run here."""
+    from pilotclone.pipeline import load_config, run_pipeline
+    from pilotclone.pipeline.stages import ExecutorSpec
+    from pilotclone.strictjson import loads
+
+    tiny = Path(__file__).parents[1] / "pipeline" / "tiny.toml"
+    cfg = load_config("quick", tiny, ["ensemble.members=3"])
+    runs = {}
+    for name, spec in (("local", ExecutorSpec("local", 2)), ("ray", ExecutorSpec("ray", 2))):
+        out = tmp_path / name
+        res = run_pipeline(cfg, out, until="ensemble", executor=spec)
+        assert {s.name: s.status for s in res.stages}["ensemble"] == "done"
+        runs[name] = out
+    for i in (1, 2):
+        rows = [
+            loads((runs[n] / "ensemble" / f"member-{i}" / "dagger" / "summary.json").read_text())
+            for n in ("local", "ray")
+        ]
+        assert (
+            loads(
+                (runs["ray"] / "ensemble" / f"member-{i}" / "dagger" / "dagger.json").read_text()
+            )["config"]["seed"]
+            == i
+        )
+        for a, b in zip(*rows, strict=True):
+            assert {k: v for k, v in a.items() if k.endswith(("_success", "_runs"))} == {
+                k: v for k, v in b.items() if k.endswith(("_success", "_runs"))
+            }
+            for k, v in a.items():
+                if isinstance(v, float) and not k.startswith("seconds"):
+                    assert b[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    evals = [
+        loads((runs[n] / "ensemble" / "evaluation" / "evaluation.json").read_text())
+        for n in ("local", "ray")
+    ]
+    ga, gb = (next(iter(e["grids"].values())) for e in evals)
+    assert [r["success"] for r in ga["runs"]] == [r["success"] for r in gb["runs"]]
+    assert gb["median_command_rmse"] == pytest.approx(ga["median_command_rmse"], rel=1e-6)

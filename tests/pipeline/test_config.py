@@ -17,7 +17,6 @@ from pilotclone.pipeline.config import (
     SECTIONS,
     ConfigError,
     PipelineConfig,
-    TrainSection,
     from_dict,
     key_table,
     load_config,
@@ -221,6 +220,10 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
         (["--profile", "slow"], "unknown profile 'slow'; valid: quick, thesis, ensemble, dart, "
          "limit-dart, robust, tcn"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
+        (["--executor", "slurm"], "unknown executor 'slurm'; valid: local, ray"),
+        (["--workers", "0"], "--workers must be an integer >= 1, got 0"),
+        (["--ray-address", "auto"], "--ray-address goes with --executor ray, not --executor "
+         "local"),
     ],
 )  # fmt: skip
 def test_cli_refuses_bad_config_and_writes_nothing(

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from pilotclone.cli.demos import RayAddress
 from pilotclone.cli.errors import user_errors
 
 if TYPE_CHECKING:
@@ -79,6 +80,18 @@ def run(
     show_config: Annotated[
         bool, typer.Option(help="Print the resolved configuration as TOML and stop.")
     ] = False,
+    executor: Annotated[
+        str,
+        typer.Option(
+            help="Where independent loops (the ensemble's members) run: local (--workers "
+            "processes, one loop each; 1: one after another here) or ray (a Ray cluster, one "
+            "task per loop; docs/executors.md). Not part of the configuration."
+        ),
+    ] = "local",
+    workers: Annotated[
+        int, typer.Option(help="Local executor: loops run side by side (one per core).")
+    ] = 1,
+    ray_address: RayAddress = None,
 ) -> None:
     """Every stage, demonstrations to report, from one validated configuration; a stage whose
     outputs are up to date is skipped, one whose configuration or inputs changed is redone."""
@@ -95,8 +108,10 @@ def run(
 
     from pilotclone.pipeline import load_config, run_pipeline, to_toml
     from pilotclone.pipeline.runner import check_until
+    from pilotclone.pipeline.stages import ExecutorSpec
 
     check_until(until)  # --show-config or not, an unknown stage is an error
+    spec = ExecutorSpec(executor.strip().lower(), workers, ray_address)
     overrides = list(set_ or [])
     cfg = load_config(profile, config, overrides)  # nothing is written before this passes
     source = f"profile {profile}" + (f", --config {config}" if config else "")
@@ -123,6 +138,7 @@ def run(
             until=until,
             reporter=_reporter(bar, console),
             source=source,
+            executor=spec,
         )
     done = [s for s in res.stages if s.status == "done"]
     skipped = [s.name for s in res.stages if s.status == "skipped"]

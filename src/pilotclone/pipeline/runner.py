@@ -40,7 +40,7 @@ from pilotclone import __version__
 from pilotclone.atomic import write_text_atomic
 from pilotclone.errors import PilotcloneError
 from pilotclone.pipeline.config import PipelineConfig, to_toml
-from pilotclone.pipeline.stages import STAGES, Progress, Stage, StageContext
+from pilotclone.pipeline.stages import STAGES, ExecutorSpec, Progress, Stage, StageContext
 
 try:  # POSIX; elsewhere a run folder is not locked
     import fcntl
@@ -198,11 +198,13 @@ def run_pipeline(
     reporter: Reporter | None = None,
     stages: Sequence[Stage] | None = None,
     source: str = "",
+    executor: ExecutorSpec | None = None,
 ) -> PipelineResult:
     """Run every stage of ``stages`` (default :data:`STAGES`) up to ``until`` (a stage name,
     default all) into ``out``: see the module docstring. ``cfg`` must be validated
     (:func:`~pilotclone.pipeline.config.load_config`); ``source`` says where it came from
-    (the header of ``config.toml``)."""
+    (the header of ``config.toml``); ``executor`` where the stages that run independent loops
+    (the ensemble's members) run them (default: one after another in this process)."""
     out = Path(out)
     stages = list(STAGES if stages is None else stages)
     check_until(until, stages)
@@ -217,7 +219,9 @@ def run_pipeline(
         hashes: dict[str, str] = {}
         last = names.index(until) if until is not None else len(stages) - 1
         for i, stage in enumerate(stages[: last + 1]):
-            result.stages.append(_one(stage, cfg, out, hashes, resume, rep, i + 1, last + 1))
+            result.stages.append(
+                _one(stage, cfg, out, hashes, resume, rep, i + 1, last + 1, executor)
+            )
     return result
 
 
@@ -230,6 +234,7 @@ def _one(
     rep: Reporter,
     index: int,
     n: int,
+    executor: ExecutorSpec | None = None,
 ) -> StageOutcome:
     """Skip, resume or (re)compute one stage; records its output hash in ``hashes``."""
     stamp_path, started_path = (
@@ -286,7 +291,9 @@ def _one(
         why = "continuing the interrupted stage" if go_on else "rerun after an interruption"
     rep.stage_start(stage, index, n, why)
     t0 = time.perf_counter()
-    stage.run(StageContext(out, cfg, resume=go_on, progress=rep))
+    stage.run(
+        StageContext(out, cfg, resume=go_on, progress=rep, executor=executor or ExecutorSpec())
+    )
     seconds = time.perf_counter() - t0
     h = tree_hash(out, outputs)
     record = {

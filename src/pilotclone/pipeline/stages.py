@@ -58,6 +58,35 @@ class Progress:
         """A line about what the stage does now."""
 
 
+@dataclass(frozen=True)
+class ExecutorSpec:
+    """Where a stage runs its independent loops (``pilotclone run --executor --workers
+    --ray-address``; docs/executors.md): ``local`` with ``workers`` processes (1: one after
+    another in this process), or ``ray`` at ``address``. Not part of the configuration: it
+    changes where a loop runs, not what it computes (each loop on a worker runs its network
+    on one thread, so its figures can differ from an in-process loop's in the last bits)."""
+
+    name: str = "local"
+    workers: int = 1
+    address: str | None = None
+
+    def __post_init__(self) -> None:
+        from pilotclone.errors import UnknownNameError
+        from pilotclone.executors import EXECUTORS
+
+        if self.name not in EXECUTORS:
+            raise UnknownNameError("executor", self.name, EXECUTORS)
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"--workers must be an integer >= 1, got {self.workers!r}")
+        if self.address is not None and self.name != "ray":
+            raise ValueError("--ray-address goes with --executor ray, not --executor local")
+
+    @property
+    def parallel(self) -> bool:
+        """Whether the loops go to worker processes or a cluster, not this process."""
+        return self.name != "local" or self.workers > 1
+
+
 @dataclass
 class StageContext:
     """What a stage's ``run`` gets."""
@@ -66,6 +95,7 @@ class StageContext:
     config: PipelineConfig
     resume: bool = False
     progress: Progress = field(default_factory=Progress)
+    executor: ExecutorSpec = field(default_factory=ExecutorSpec)
 
     def path(self, rel: str) -> Path:
         return self.run / rel
@@ -306,7 +336,14 @@ def run_ensemble(ctx: StageContext) -> None:
     loop = dagger_config(ctx)
     total = (n - 1) * loop.iterations
     members = [ctx.path("dagger")]
-    for i in range(1, n):
+    if ctx.executor.parallel:
+        task = LoopTask(ctx.run, policy_config(ctx), loop, c.aircraft.name, c.aircraft.xcg,
+                        ctx.resume)  # fmt: skip
+        members += _member_loops(ctx, task, list(range(1, n)))
+        n_done = n
+    else:
+        n_done = 1
+    for i in range(n_done, n):
         base = ctx.path(ensemble_member_folder(i))
         ctx.progress.message(f"member {i}: behaviour cloning, seed {c.train.seed + i}")
         resume = ctx.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
@@ -319,6 +356,77 @@ def run_ensemble(ctx: StageContext) -> None:
     out = ctx.path("ensemble")
     write_ensemble(members, out / "checkpoints" / "best.pt")
     _evaluate(ctx, out, out / "evaluation", f"ensemble of {n}: ")
+
+
+@dataclass(frozen=True)
+class LoopTask:
+    """What an executor's worker needs to train and loop ensemble members of one run: the
+    run folder (its demonstrations; members go into its :func:`ensemble_member_folder`), the
+    behaviour-cloning and loop configurations (member ``I`` seeded ``+I``), the
+    aircraft and whether to continue what an interrupted attempt left. Picklable: a worker
+    process or a Ray task gets it as it is, and writes into the same folders a member run in
+    this process writes (a cluster needs the run folder on storage every node sees)."""
+
+    run: Path
+    policy: Any
+    loop: Any
+    aircraft: str
+    xcg: float
+    resume: bool
+
+
+def loop_member(task: LoopTask, i: int) -> str:
+    """Behaviour cloning and the DAgger loop of ensemble member ``i`` into
+    ``RUN/ensemble/member-I/{train,dagger}`` (one torch thread: a worker is one core); the loop
+    folder. Module-level: what an executor's chunk runs."""
+    from dataclasses import replace
+
+    import torch
+
+    from pilotclone.aircraft import get_aircraft
+    from pilotclone.data.demos import load_manifest
+    from pilotclone.learn.bc import train
+    from pilotclone.learn.dagger import run_dagger
+
+    torch.set_num_threads(1)
+    base = task.run / ensemble_member_folder(i)
+    limits = get_aircraft(load_manifest(task.run)["spec"]["aircraft"]).control_limits
+    resume = task.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
+    train(task.run, base / "train", replace(task.policy, seed=task.policy.seed + i), limits,
+          resume=resume)  # fmt: skip
+    loop = replace(task.loop, seed=task.loop.seed + i)
+    run_dagger(
+        base / "train",
+        task.run,
+        base / "dagger",
+        loop,
+        aircraft=task.aircraft,
+        xcg=task.xcg,
+        resume=task.resume and (base / "dagger" / "dagger.json").is_file(),
+    )
+    return str(base / "dagger")
+
+
+def _member_loops(ctx: StageContext, task: LoopTask, members: list[int]) -> list[Path]:
+    """``loop_member`` for each of ``members`` on the run's executor, one loop per worker;
+    the loop folders in member order."""
+    from pilotclone.executors import get_executor
+
+    spec = ctx.executor
+    workers = min(spec.workers, len(members)) if spec.name == "local" else spec.workers
+    ctx.progress.message(
+        f"members {members[0]}-{members[-1]}: behaviour cloning and loop, one task each on "
+        f"the {spec.name} executor"
+    )
+    ctx.progress.update(0, len(members), "members")
+    with get_executor(spec.name, workers=workers, address=spec.address) as ex:
+        done = ex.map_chunks(
+            loop_member,
+            members,
+            shared=(task,),
+            progress=lambda k, n: ctx.progress.update(k, n, "members"),
+        )
+    return [Path(d) for d in done]
 
 
 def run_baselines(ctx: StageContext) -> None:
