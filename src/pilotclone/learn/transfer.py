@@ -86,7 +86,7 @@ if TYPE_CHECKING:
 
 #: the comparison's variants (module docstring)
 VARIANTS: dict[str, str] = {
-    "a": "transfer (last prediction LSTM + head)",
+    "a": "transfer (last layer + head: lstm-ae's prediction LSTM, tcn's block)",
     "b": "same network from scratch",
     "c": "source policy unchanged",
     "d": "full fine-tuning",
