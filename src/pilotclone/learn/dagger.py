@@ -13,9 +13,8 @@ Methods (the aggregation strategy is a small object, :data:`STRATEGIES`):
   once the error is under 0.3 x the threshold (hysteresis), so one run shows the learned
   pilot's errors in every phase, not only the first. Aggregated: the critical data — the
   expert-flown corrective segments plus a lead-in of ``lead_in_s`` before each hand-over
-  (the states that led to it). Measured on ``heldout72`` from the same behaviour-cloned
-  ``dcm24`` pilot: 29/72 after 3 iterations with hand-back against 7/72 without, with half
-  the expert labels.
+  (the states that led to it); what hand-back buys is measured in docs/guide.md
+  ("Limit-DAgger without hand-back").
 * ``dagger`` — classic DAgger (Ross et al. 2011): a mixture pilot, the expert's command with
   probability ``beta_i`` at each step (``beta_i = beta0 * decay^(i-1)``, or linear to 0);
   every visited state labelled and aggregated.
