@@ -210,3 +210,21 @@ def test_show_config_checks_until_too(tmp_path: Path) -> None:
     assert r.exit_code == 2
     assert r.output.startswith("error: --until 'training': unknown stage; valid: demos, train")
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("policy", [False, True])
+def test_evaluate_refuses_a_save_path_it_cannot_write_before_flying(
+    tmp_path: Path, policy: bool
+) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    extra = ["--policy", str(tmp_path / "no-such.pt")] if policy else []
+    for save, message in (
+        (blocker, f"--save {blocker}: exists and is not a folder; give a folder to write into"),
+        (blocker / "sub", f"--save {blocker / 'sub'}: {blocker} is a file, not a folder"),
+    ):
+        args = ["evaluate", "--speeds", "700", "--altitudes", "15000", "--save", str(save)]
+        r = runner.invoke(app, args + extra)
+        # refused before the policy is read or a point is flown
+        _one_line_error(r, f"error: {message}\n")
+    assert blocker.read_text() == "not a folder"

@@ -41,6 +41,25 @@ if TYPE_CHECKING:
     from pilotclone.sim.disturbances import Disturbances
 
 
+def _check_save(save: Path | None) -> None:
+    """Refuse a ``--save`` folder that cannot be written (a file there, an unwritable or
+    non-folder parent) before anything is flown."""
+    import os
+
+    if save is None:
+        return
+    save = Path(save)
+    if save.exists() and not save.is_dir():
+        raise ValueError(f"--save {save}: exists and is not a folder; give a folder to write into")
+    near = save
+    while not near.exists():
+        near = near.parent
+    if not near.is_dir():
+        raise ValueError(f"--save {save}: {near} is a file, not a folder")
+    if not os.access(near, os.W_OK | os.X_OK):
+        raise ValueError(f"--save {save}: {near} is not writable")
+
+
 @user_errors()
 def evaluate(
     pilot: Annotated[str, typer.Option(help="Pilot to fly: expert (or give --policy).")] = "expert",
@@ -76,6 +95,7 @@ def evaluate(
     policy, its distance to the expert from the same points). A policy is refused on another
     aircraft, xcg, sample period or control mode than it was trained in, unless
     --allow-context-mismatch (a --disturbance is not a context change)."""
+    _check_save(save)  # before anything is flown
     dist = None
     chosen = _chosen_executor(executor, workers, ray_address)
     if disturbance is not None:
