@@ -228,6 +228,32 @@ def test_export_refuses_an_opset_it_cannot_write(tmp_path: Path, opset: int) -> 
     assert not (tmp_path / "p.onnx").exists()
 
 
+def test_export_into_a_missing_folder_says_it_created_it(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from pilotclone.cli import app
+
+    feats = feature_names("thesis18")
+    ck = PolicyCheckpoint(
+        CFG,
+        feats,
+        MinMaxScaler(np.zeros(len(feats)), np.ones(len(feats))),
+        build_model(len(feats), CFG).state_dict(),
+    )
+    save_checkpoint(ck, tmp_path / "c.pt")
+    target = tmp_path / "new" / "deeper" / "p.onnx"
+    r = CliRunner().invoke(
+        app, ["export", "--policy", str(tmp_path / "c.pt"), "--onnx", str(target)]
+    )
+    assert r.exit_code == 0, r.output
+    assert r.output.startswith(f"created the folder {tmp_path / 'new'}\n")
+    assert target.is_file()
+    again = CliRunner().invoke(
+        app, ["export", "--policy", str(tmp_path / "c.pt"), "--onnx", str(target)]
+    )
+    assert again.exit_code == 0 and "created the folder" not in again.output
+
+
 def test_weight_averaging_resumes_where_it_stopped(small_demos: Path, tmp_path: Path) -> None:
     """With ``ema`` the kept weights are the average, and a resumed run ends where an
     uninterrupted one ends (the raw weights and the average both travel in last.pt)."""

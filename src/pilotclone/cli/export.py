@@ -35,10 +35,14 @@ def export(
         raise OnnxPolicyError(
             f"{policy}: already an ONNX model; --policy takes a checkpoint or a training run"
         )
+    created = next((p for p in reversed(onnx.parents) if not p.exists()), None)
     r = export_onnx(load_checkpoint(policy), onnx, opset=opset)
     if as_json:
-        typer.echo(strictjson.dumps({"policy": str(policy), **r.as_dict()}))
+        extra = {"created_folder": str(created)} if created is not None else {}
+        typer.echo(strictjson.dumps({"policy": str(policy), **r.as_dict(), **extra}))
         return
+    if created is not None:
+        typer.echo(f"created the folder {created}")
     typer.echo(
         f"{policy} -> {r.path} ({r.bytes:,} bytes, opset {r.opset}, {r.n_parameters:,} "
         f"parameters): windows (batch, {r.window}, {r.n_features}) -> commands (batch, 4)\n"
