@@ -240,6 +240,19 @@ def test_truncated_files_are_refused(tmp_path: Path) -> None:
     load_checkpoint(good)
 
 
+def test_bytes_after_the_checkpoint_are_called_damage_not_truncation(tmp_path: Path) -> None:
+    good = save_checkpoint(_ckpt(), tmp_path / "good.pt")
+    data = good.read_bytes()
+    for extra in (b"x", b"\0" * 4096):
+        bad = tmp_path / "appended.pt"
+        bad.write_bytes(data + extra)
+        with pytest.raises(CheckpointError) as e:
+            load_checkpoint(bad)
+        msg = str(e.value)
+        assert msg.startswith(f"{bad}: damaged: {len(extra)} bytes after the {len(data)} its")
+        assert "truncated" not in msg
+
+
 # --- round trips ---------------------------------------------------------------------------
 
 

@@ -476,6 +476,12 @@ def _read_blob(path: str | Path) -> tuple[dict[str, Any], dict[str, Any], bytes]
             f"{described} bytes, the file has {len(data)}): write it again (a training run: "
             "resume it or train again)"
         )
+    if described is not None and len(data) > described:
+        raise CheckpointError(
+            f"{path}: damaged: {len(data) - described} bytes after the {described} its header "
+            "describes (appended to, or overwritten by a longer file): write it again (a "
+            "training run: resume it or train again)"
+        )
     try:
         tensors = safetensors.torch.load(data)
     except (safetensors.SafetensorError, ValueError, RuntimeError, OSError) as e:
