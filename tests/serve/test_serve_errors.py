@@ -209,3 +209,40 @@ def test_port_in_use_is_a_clear_error() -> None:
 
 def test_request_size_is_the_documented_one() -> None:
     assert REQUEST_SIZE == 176
+
+
+@pytest.mark.parametrize("server", ["policy_server", "expert_server"])
+def test_physically_absurd_states_are_bad_fields_naming_the_range(
+    request: pytest.FixtureRequest, server: str, trims
+) -> None:
+    """Finite but outside what the F-16 model is defined for (the altitude and Mach number
+    of its engine data, alpha and beta within their definitions) or the control limits:
+    BAD_FIELD with the field, its value and the valid range; no flight starts and no numpy
+    warning is raised; the same session then flies a valid frame."""
+    import warnings
+
+    srv: PilotServer = request.getfixturevalue(server)
+    tp = trims[0]
+    peer = RawPeer(srv.address)
+    cases = [
+        (0, 1e300, "state[0] vt 1e+300 ft/s: Mach 9.47e+296 > 1"),
+        (1, 1e6, "state[1] alpha 1e+06 not in -3.142..3.142 rad"),
+        (2, -2.0, "state[2] beta -2 not in -1.571..1.571 rad"),
+        (11, -1e9, "state[11] h -1e+09 not in 0..50000 ft"),
+    ]
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        for seq, (i, value, detail) in enumerate(cases, start=1):
+            x = tp.state.copy()
+            x[i] = value
+            r = peer.send(encode_request(MessageType.STEP, 4, seq, 0.0, x, tp.controls, 1.0))
+            assert r.type == MessageType.ERROR and r.error == ErrorCode.BAD_FIELD, r
+            assert r.detail == detail, r.detail
+        u = tp.controls.copy()
+        u[0] = 50.0
+        r = peer.send(encode_request(MessageType.STEP, 4, 9, 0.0, tp.state, u, 1.0))
+        assert r.error == ErrorCode.BAD_FIELD and r.detail == "controls[0] throttle 50 not in 0..1"
+        ok = peer.send(encode_request(MessageType.STEP, 4, 10, 0.0, tp.state, tp.controls, 1.0))
+    assert ok.type == MessageType.COMMAND and ok.flags & ReplyFlag.NEW_FLIGHT
+    assert not [w for w in seen if issubclass(w.category, RuntimeWarning)], seen
+    peer.close()

@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from pilotclone.aircraft.base import Aircraft, Array, TrimPoint
+from pilotclone.aircraft.base import Aircraft, Array, TrimPoint, out_of_range
 from pilotclone.errors import PilotcloneError
 from pilotclone.serve.wire import (
     STATS_FIELDS,
@@ -526,6 +526,9 @@ class PilotServer:
 
     def _step(self, sess: _Session, req: Request, now: float) -> bytes:
         x, u = req.state, req.controls
+        why = out_of_range(self._ac, x, u)  # before anything is computed from the state
+        if why is not None:
+            return self._error(ErrorCode.BAD_FIELD, why, req.session, req.seq)
         if not req.has_power:
             if self._has_power_model:
                 x[12] = float(self._ac.engine_power(u[0]))

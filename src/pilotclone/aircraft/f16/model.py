@@ -16,6 +16,7 @@ from pilotclone.aircraft.base import (
     STATE_UNITS,
     Array,
     ControlLimits,
+    StateRange,
     TrimPoint,
     as_batch,
 )
@@ -244,6 +245,20 @@ class F16:
     def air_data(self, speed_fps: Array, altitude_ft: Array) -> tuple[Array, Array]:
         """Mach number and dynamic pressure (lbf/ft^2), arrays of the broadcast shape."""
         return air_data(speed_fps, altitude_ft)
+
+    @property
+    def state_range(self) -> StateRange:
+        """The states the model is defined for: the altitude and Mach number of its engine
+        and atmosphere data (Stevens & Lewis, Appendix A: 0..50,000 ft, Mach 0..1), alpha
+        and beta within their definitions (-180..180 deg, -90..90 deg). The aerodynamic
+        tables (alpha -10..45 deg, beta -30..30 deg) are extrapolated outside their range,
+        in a rollout as in the pilot server: a poorly flown aircraft leaves them within a
+        second, and the server serves what the simulation flies."""
+        return StateRange(
+            bounds={1: (-math.pi, math.pi), 2: (-math.pi / 2, math.pi / 2), 11: ALTITUDE_RANGE_FT},
+            max_mach=MACH_RANGE[1],
+            source="Stevens & Lewis Appendix A",
+        )
 
     def check_trim_request(self, speed_fps: float, altitude_ft: float) -> None:
         """Raise :class:`TrimError` naming the valid range if the point is outside the data."""
