@@ -201,17 +201,23 @@ def test_ensemble_members_on_ray_equal_the_same_loops_on_a_local_pool(
     """A two-seed run (members 1 and 2 of a three-member ensemble, one loop per task) on Ray
     and on a local pool of two processes: the same verdicts, the same figures within 1e-6
     relative (docs/executors.md), each member's folder written as a member run here."""
+    import shutil
+
     from pilotclone.pipeline import load_config, run_pipeline
     from pilotclone.pipeline.stages import ExecutorSpec
     from pilotclone.strictjson import loads
 
     tiny = Path(__file__).parents[1] / "pipeline" / "tiny.toml"
     cfg = load_config("quick", tiny, ["ensemble.members=3"])
+    # member 0 (the run's own stages) once; the copy finds them up to date
+    run_pipeline(cfg, tmp_path / "local", until="dagger")
+    shutil.copytree(tmp_path / "local", tmp_path / "ray")
     runs = {}
     for name, spec in (("local", ExecutorSpec("local", 2)), ("ray", ExecutorSpec("ray", 2))):
         out = tmp_path / name
         res = run_pipeline(cfg, out, until="ensemble", executor=spec)
-        assert {s.name: s.status for s in res.stages}["ensemble"] == "done"
+        status = {s.name: s.status for s in res.stages}
+        assert status["ensemble"] == "done" and status["dagger"] == "skipped", status
         runs[name] = out
     for i in (1, 2):
         rows = [

@@ -203,13 +203,8 @@ def test_window_budget_errors() -> None:
             DaggerConfig(window_budget=bad)
 
 
-@pytest.mark.parametrize("opset", [3, 17, 10_000])
-def test_export_refuses_an_opset_it_cannot_write(tmp_path: Path, opset: int) -> None:
-    """``export --opset 3`` printed the exporter's traceback, exited 0 and wrote opset 18."""
-    from typer.testing import CliRunner
-
-    from pilotclone.cli import app
-
+def _untrained_checkpoint(path: Path) -> Path:
+    """A ``tcn`` checkpoint of untrained weights and a unit scaler, saved at ``path``."""
     feats = feature_names("thesis18")
     ck = PolicyCheckpoint(
         CFG,
@@ -217,7 +212,17 @@ def test_export_refuses_an_opset_it_cannot_write(tmp_path: Path, opset: int) -> 
         MinMaxScaler(np.zeros(len(feats)), np.ones(len(feats))),
         build_model(len(feats), CFG).state_dict(),
     )
-    save_checkpoint(ck, tmp_path / "c.pt")
+    return save_checkpoint(ck, path)
+
+
+@pytest.mark.parametrize("opset", [3, 17, 10_000])
+def test_export_refuses_an_opset_it_cannot_write(tmp_path: Path, opset: int) -> None:
+    """``export --opset 3`` printed the exporter's traceback, exited 0 and wrote opset 18."""
+    from typer.testing import CliRunner
+
+    from pilotclone.cli import app
+
+    _untrained_checkpoint(tmp_path / "c.pt")
     r = CliRunner().invoke(
         app, ["export", "--policy", str(tmp_path / "c.pt"), "--onnx", str(tmp_path / "p.onnx"),
               "--opset", str(opset)],
@@ -233,14 +238,7 @@ def test_export_into_a_missing_folder_says_it_created_it(tmp_path: Path) -> None
 
     from pilotclone.cli import app
 
-    feats = feature_names("thesis18")
-    ck = PolicyCheckpoint(
-        CFG,
-        feats,
-        MinMaxScaler(np.zeros(len(feats)), np.ones(len(feats))),
-        build_model(len(feats), CFG).state_dict(),
-    )
-    save_checkpoint(ck, tmp_path / "c.pt")
+    _untrained_checkpoint(tmp_path / "c.pt")
     target = tmp_path / "new" / "deeper" / "p.onnx"
     r = CliRunner().invoke(
         app, ["export", "--policy", str(tmp_path / "c.pt"), "--onnx", str(target)]
