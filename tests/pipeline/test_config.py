@@ -221,7 +221,7 @@ def test_bad_profile_file_and_toml(tmp_path: Path) -> None:
          "limit-dart, robust, tcn"),
         (["--until", "training"], "--until 'training': unknown stage; valid: demos, train"),
         (["--executor", "slurm"], "unknown executor 'slurm'; valid: local, ray"),
-        (["--workers", "0"], "--workers must be an integer >= 1, got 0"),
+        (["--workers", "0"], "workers must be an integer >= 1, got 0"),
         (["--ray-address", "auto"], "--ray-address goes with --executor ray, not --executor "
          "local"),
     ],

@@ -71,15 +71,11 @@ class ExecutorSpec:
     address: str | None = None
 
     def __post_init__(self) -> None:
-        from pilotclone.errors import UnknownNameError
-        from pilotclone.executors import EXECUTORS
+        # the executors' own checks, before a stage runs (Ray missing is said here too); an
+        # executor starts no worker and connects to no cluster until it is given work
+        from pilotclone.executors import get_executor
 
-        if self.name not in EXECUTORS:
-            raise UnknownNameError("executor", self.name, EXECUTORS)
-        if not isinstance(self.workers, int) or self.workers < 1:
-            raise ValueError(f"--workers must be an integer >= 1, got {self.workers!r}")
-        if self.address is not None and self.name != "ray":
-            raise ValueError("--ray-address goes with --executor ray, not --executor local")
+        get_executor(self.name, workers=self.workers, address=self.address).close()
 
     @property
     def parallel(self) -> bool:
@@ -282,12 +278,6 @@ def _loop(
     was started, its iterations on the stage's bar from ``done`` of ``total``."""
     from pilotclone.learn.dagger import run_dagger
 
-    def say(text: str) -> None:
-        ctx.progress.message(f"{label}: {text}")
-        head = text.split(":", 1)[0].split()
-        if len(head) == 2 and head[0] == "iteration" and head[1].isdigit():
-            ctx.progress.update(done + int(head[1]) - 1, total, "iterations")
-
     c = ctx.config
     resume = ctx.resume and (out / "dagger.json").is_file()
     ctx.progress.update(done, total, "iterations")
@@ -299,9 +289,24 @@ def _loop(
         aircraft=c.aircraft.name,
         xcg=c.aircraft.xcg,
         resume=resume,
-        progress=say,
+        progress=_iterations_on_bar(ctx, label, done, total),
     )
     ctx.progress.update(done + cfg.iterations, total, "iterations")
+
+
+def _iterations_on_bar(
+    ctx: StageContext, label: str, done: int, total: int
+) -> Callable[[str], None]:
+    """A loop's progress callback: its messages under ``label``, its iterations on the stage's
+    bar from ``done`` of ``total``."""
+
+    def say(text: str) -> None:
+        ctx.progress.message(f"{label}: {text}")
+        head = text.split(":", 1)[0].split()
+        if len(head) == 2 and head[0] == "iteration" and head[1].isdigit():
+            ctx.progress.update(done + int(head[1]) - 1, total, "iterations")
+
+    return say
 
 
 def run_dagger_stage(ctx: StageContext) -> None:
@@ -323,36 +328,25 @@ def run_ensemble(ctx: StageContext) -> None:
     ``ensemble/member-I/``; then ``pilotclone ensemble RUN/dagger RUN/ensemble/member-1/dagger
     ... --out RUN/ensemble/checkpoints/best.pt`` and ``evaluate --policy RUN/ensemble --save
     RUN/ensemble/evaluation`` on ``evaluate.grids``. Interrupted members resume."""
-    from dataclasses import replace
-
-    from pilotclone.aircraft import get_aircraft
-    from pilotclone.data.demos import load_manifest
-    from pilotclone.learn.bc import train
     from pilotclone.policy.ensemble import write_ensemble
 
     c = ctx.config
     n = c.ensemble.members
-    limits = get_aircraft(load_manifest(ctx.run)["spec"]["aircraft"]).control_limits
     loop = dagger_config(ctx)
-    total = (n - 1) * loop.iterations
+    task = LoopTask(ctx.run, policy_config(ctx), loop, c.aircraft.name, c.aircraft.xcg,
+                    ctx.resume)  # fmt: skip
     members = [ctx.path("dagger")]
     if ctx.executor.parallel:
-        task = LoopTask(ctx.run, policy_config(ctx), loop, c.aircraft.name, c.aircraft.xcg,
-                        ctx.resume)  # fmt: skip
         members += _member_loops(ctx, task, list(range(1, n)))
-        n_done = n
-    else:
-        n_done = 1
-    for i in range(n_done, n):
-        base = ctx.path(ensemble_member_folder(i))
-        ctx.progress.message(f"member {i}: behaviour cloning, seed {c.train.seed + i}")
-        resume = ctx.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
-        train(ctx.run, base / "train", replace(policy_config(ctx), seed=c.train.seed + i),
-              limits, resume=resume)  # fmt: skip
-        cfg = replace(loop, seed=loop.seed + i)
-        _loop(ctx, base / "dagger", cfg, f"member {i}", (i - 1) * loop.iterations, total,
-              policy=base / "train")  # fmt: skip
-        members.append(base / "dagger")
+    else:  # one after another here, each loop's iterations on the stage's bar
+        total = (n - 1) * loop.iterations
+        for i in range(1, n):
+            done = (i - 1) * loop.iterations
+            ctx.progress.message(f"member {i}: behaviour cloning, seed {c.train.seed + i}")
+            ctx.progress.update(done, total, "iterations")
+            say = _iterations_on_bar(ctx, f"member {i}", done, total)
+            members.append(Path(loop_member(task, i, progress=say, one_thread=False)))
+            ctx.progress.update(done + loop.iterations, total, "iterations")
     out = ctx.path("ensemble")
     write_ensemble(members, out / "checkpoints" / "best.pt")
     _evaluate(ctx, out, out / "evaluation", f"ensemble of {n}: ")
@@ -375,10 +369,17 @@ class LoopTask:
     resume: bool
 
 
-def loop_member(task: LoopTask, i: int) -> str:
+def loop_member(
+    task: LoopTask,
+    i: int,
+    *,
+    progress: Callable[[str], None] | None = None,
+    one_thread: bool = True,
+) -> str:
     """Behaviour cloning and the DAgger loop of ensemble member ``i`` into
-    ``RUN/ensemble/member-I/{train,dagger}`` (one torch thread: a worker is one core); the loop
-    folder. Module-level: what an executor's chunk runs."""
+    ``RUN/ensemble/member-I/{train,dagger}``, each continued where an interrupted attempt left
+    it; the loop folder. ``one_thread``: torch on one thread (an executor's worker is one
+    core). Module-level: what an executor's chunk runs (``loop_member(task, i)``)."""
     from dataclasses import replace
 
     import torch
@@ -388,7 +389,8 @@ def loop_member(task: LoopTask, i: int) -> str:
     from pilotclone.learn.bc import train
     from pilotclone.learn.dagger import run_dagger
 
-    torch.set_num_threads(1)
+    if one_thread:
+        torch.set_num_threads(1)
     base = task.run / ensemble_member_folder(i)
     limits = get_aircraft(load_manifest(task.run)["spec"]["aircraft"]).control_limits
     resume = task.resume and (base / "train" / "checkpoints" / "last.pt").is_file()
@@ -403,6 +405,7 @@ def loop_member(task: LoopTask, i: int) -> str:
         aircraft=task.aircraft,
         xcg=task.xcg,
         resume=task.resume and (base / "dagger" / "dagger.json").is_file(),
+        progress=progress,
     )
     return str(base / "dagger")
 
