@@ -149,42 +149,41 @@ class StateRange:
     """Where an aircraft's model holds (an optional capability, ``aircraft.state_range``):
     ``bounds`` maps a state index to its ``(low, high)`` in the state's units
     (:data:`STATE_UNITS`), ``max_mach`` is the largest Mach number of its data (None: no
-    limit), ``source`` says where the bounds come from (the model's tables)."""
+    limit); the aircraft's ``state_range`` docstring cites where they come from."""
 
     bounds: dict[int, tuple[float, float]]
     max_mach: float | None
-    source: str
 
 
 def out_of_range(aircraft: object, x: Array, u: Array) -> str | None:
     """Why one aircraft's state ``x`` (13,) and applied controls ``u`` (4,) are outside what
     ``aircraft`` flies, or None: each control within ``aircraft.control_limits``; where the
-    aircraft declares a :class:`StateRange`, each bounded state within its bounds (in index
-    order) and the Mach number of (vt, h) within ``max_mach``. The text is short enough for
+    aircraft declares a :class:`StateRange`, each bounded state within its bounds (in the
+    order given) and the Mach number of (vt, h) within ``max_mach``. The text is short enough for
     a pilot-server reply (48 bytes): the field, its value, the valid range
     (``state[1] alpha 1e+06 not in -0.175..0.785 rad``). ``x`` and ``u`` must be finite."""
 
     def num(v: float) -> str:
         return f"{round(float(v), 3):g}"
 
+    xs, us = x.tolist(), u.tolist()  # plain floats: a per-frame check, few numpy calls
     rng = getattr(aircraft, "state_range", None)
     if isinstance(rng, StateRange):
-        for i, (lo, hi) in sorted(rng.bounds.items()):
-            if not lo <= x[i] <= hi:
+        for i, (lo, hi) in rng.bounds.items():
+            if not lo <= xs[i] <= hi:
                 return (
-                    f"state[{i}] {STATE_NAMES[i]} {x[i]:.3g} not in {num(lo)}..{num(hi)} "
+                    f"state[{i}] {STATE_NAMES[i]} {xs[i]:.3g} not in {num(lo)}..{num(hi)} "
                     f"{STATE_UNITS[i]}"
                 )
         if rng.max_mach is not None and hasattr(aircraft, "air_data"):
-            mach = float(np.asarray(aircraft.air_data(x[0], x[11])[0]))
+            mach = float(np.asarray(aircraft.air_data(xs[0], xs[11])[0]))
             if not mach <= rng.max_mach:
-                return f"state[0] vt {x[0]:.3g} ft/s: Mach {mach:.3g} > {num(rng.max_mach)}"
+                return f"state[0] vt {xs[0]:.3g} ft/s: Mach {mach:.3g} > {num(rng.max_mach)}"
     limits = getattr(aircraft, "control_limits", None)
     if isinstance(limits, ControlLimits):
-        for j, name in enumerate(CONTROL_NAMES):
-            lo, hi = float(limits.low[j]), float(limits.high[j])
-            if not lo <= u[j] <= hi:
-                return f"controls[{j}] {name} {u[j]:.3g} not in {num(lo)}..{num(hi)}"
+        for j, (lo, hi) in enumerate(zip(limits.low.tolist(), limits.high.tolist())):
+            if not lo <= us[j] <= hi:
+                return f"controls[{j}] {CONTROL_NAMES[j]} {us[j]:.3g} not in {num(lo)}..{num(hi)}"
     return None
 
 

@@ -39,6 +39,13 @@ ALPHA_RANGE_RAD = (math.radians(d.ALPHA_DEG[0]), math.radians(d.ALPHA_DEG[-1]))
 BETA_RANGE_RAD = (math.radians(d.BETA_DEG[0]), math.radians(d.BETA_DEG[-1]))
 
 
+#: :attr:`F16.state_range` (altitude first: the Mach check reads it)
+_STATE_RANGE = StateRange(
+    bounds={11: ALTITUDE_RANGE_FT, 1: (-math.pi, math.pi), 2: (-math.pi / 2, math.pi / 2)},
+    max_mach=MACH_RANGE[1],
+)
+
+
 def _wind(gust: Array, b: int) -> Array:
     """``gust`` checked as a (B, 6) C-contiguous float64 array of finite values."""
     g = as_batch("gust", gust, N_WIND)
@@ -251,14 +258,9 @@ class F16:
         """The states the model is defined for: the altitude and Mach number of its engine
         and atmosphere data (Stevens & Lewis, Appendix A: 0..50,000 ft, Mach 0..1), alpha
         and beta within their definitions (-180..180 deg, -90..90 deg). The aerodynamic
-        tables (alpha -10..45 deg, beta -30..30 deg) are extrapolated outside their range,
-        in a rollout as in the pilot server: a poorly flown aircraft leaves them within a
-        second, and the server serves what the simulation flies."""
-        return StateRange(
-            bounds={1: (-math.pi, math.pi), 2: (-math.pi / 2, math.pi / 2), 11: ALTITUDE_RANGE_FT},
-            max_mach=MACH_RANGE[1],
-            source="Stevens & Lewis Appendix A",
-        )
+        tables (alpha -10..45 deg, beta -30..30 deg) are extrapolated beyond their range,
+        as :meth:`step` does (docs/wire-format.md says why the server follows it)."""
+        return _STATE_RANGE
 
     def check_trim_request(self, speed_fps: float, altitude_ft: float) -> None:
         """Raise :class:`TrimError` naming the valid range if the point is outside the data."""
