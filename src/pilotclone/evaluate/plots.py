@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from pilotclone.sim.trajectory import Trajectory
 
@@ -328,13 +329,19 @@ def plot_split_s_small_multiples(
         tp = trims[i]
         ax.set_title(f"{tp.get('speed_fps', 0):.0f}/{tp.get('altitude_ft', 0) / 1000:.1f}k",
                      fontsize=7)  # fmt: skip
-        ax.tick_params(labelsize=5)
+        ax.tick_params(labelsize=5, pad=1.5)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.yaxis.set_major_locator(MaxNLocator(4))
     fig.suptitle(
         (title + " — " if title else "")
         + "distance along the initial heading (kft) vs altitude (kft); grey: expert",
         fontsize=9,
     )
-    fig.tight_layout()
+    # fixed margins in inches: tight_layout measures every tick label of every panel, which
+    # took longer than drawing the figure
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=0.3 / w, right=1 - 0.08 / w, bottom=0.22 / h, top=1 - 0.7 / h,
+                        wspace=0.3, hspace=0.45)  # fmt: skip
     return _save(fig, path)
 
 
