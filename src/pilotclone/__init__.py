@@ -9,6 +9,10 @@ import os
 # waiting costs torch's training nothing measurable. Only effective before torch and numba
 # start their runtimes (the console script imports this first); a value set by the user stays.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# numpy's OpenBLAS threads the learned pilot's small matrix products (a batch of up to a few
+# hundred aircraft by 64-128 channels), where waking a second thread costs more than it
+# saves; with torch training on the other core it made the same flight 3-4x slower.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from pilotclone.errors import PilotcloneError
 

@@ -50,9 +50,14 @@ def test_sequence_equals_windows_one_by_one() -> None:
     assert torch.all((seq[..., 0] >= 0) & (seq[..., 0] <= 1)) and torch.all(seq[..., 1:].abs() <= 1)
 
 
-def test_stream_equals_the_windowed_forward() -> None:
+@pytest.mark.parametrize(
+    "sizes",
+    [{}, {"pred_hidden": 96}, {"pred_hidden": 32, "pred_layers": 1}],
+    ids=["default", "wider-head", "narrower-head"],
+)
+def test_stream_equals_the_windowed_forward(sizes) -> None:
     torch.manual_seed(1)
-    m = build_model(20, PolicyConfig(network="tcn", feature_set="dcm20"))
+    m = build_model(20, PolicyConfig(network="tcn", feature_set="dcm20", **sizes))
     m.eval()
     x = torch.rand(4, 200, 20)
     st = m.stream(x[:, :50])

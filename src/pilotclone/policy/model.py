@@ -281,83 +281,72 @@ class CausalTCN(nn.Module):
 
 
 class TCNStream:
-    """:class:`CausalTCN` one sample at a time, in numpy float32: each residual block keeps
-    the inputs of its last ``d`` samples (a ring buffer), so a step computes one output per
-    block instead of the whole window again; :meth:`commands` equals ``net.act`` on the
-    window of the last W samples pushed (to float32 rounding). Started from the windows
-    (B, W, F) the pilot holds at reset."""
+    """:class:`CausalTCN` one sample at a time, in float32: each residual block keeps the
+    inputs of its last ``d`` samples (a ring buffer), so a step computes one output per block
+    instead of the whole window again; :meth:`commands` equals ``net.act`` on the window of
+    the last W samples pushed (to float32 rounding). Started from the windows (B, W, F) the
+    pilot holds at reset. The step is one compiled call
+    (:func:`pilotclone.policy.stream_kernel.tcn_step`)."""
 
     def __init__(self, net: CausalTCN, window: torch.Tensor) -> None:
         def np32(t: torch.Tensor) -> np.ndarray:
-            return t.detach().numpy().astype(np.float32, copy=True)
+            return np.ascontiguousarray(t.detach().numpy(), dtype=np.float32)
 
-        self._w_in, self._b_in = np32(net.inp.weight[..., 0]).T, np32(net.inp.bias)
+        def mat(conv: nn.Conv1d, tap: int = 0) -> np.ndarray:  # (in, out) of a kernel tap
+            return np32(conv.weight[..., tap].T)
+
+        c = net.inp.out_channels
+        self._w_in, self._b_in = mat(net.inp), np32(net.inp.bias)
         # each block's two taps as one (2C, C) matrix over [input at t - d, input at t]
-        self._taps = [
-            (
-                np.concatenate([np32(conv.weight[..., 0]).T, np32(conv.weight[..., 1]).T]),
-                np32(conv.bias),
-                np32(mix.weight[..., 0]).T,
-                np32(mix.bias),
-            )
-            for conv, mix in zip(net.convs, net.mixes)
-        ]
-        self._dense = [(np32(d.weight[..., 0]).T, np32(d.bias)) for d in net.dense]
-        self._head_w, self._head_b = np32(net.head.weight[..., 0]).T, np32(net.head.bias)
+        self._taps = np.stack([np.concatenate([mat(v, 0), mat(v, 1)]) for v in net.convs])
+        self._b_taps = np.stack([np32(v.bias) for v in net.convs])
+        self._mix = np.stack([mat(m) for m in net.mixes])
+        self._b_mix = np.stack([np32(m.bias) for m in net.mixes])
+        # dense layers and head zero-padded to one width P
+        widths = [c] + [d.out_channels for d in net.dense]
+        p = max(widths)
+        self._dense_w = np.zeros((len(net.dense), p, p), dtype=np.float32)
+        self._dense_b = np.zeros((len(net.dense), p), dtype=np.float32)
+        for k, d in enumerate(net.dense):
+            self._dense_w[k, : d.in_channels, : d.out_channels] = mat(d)
+            self._dense_b[k, : d.out_channels] = np32(d.bias)
+        last = widths[-1] if net.dense else c
+        self._head_w = np.zeros((p if net.dense else c, 4), dtype=np.float32)
+        self._head_w[:last] = mat(net.head)
+        self._head_b = np32(net.head.bias)
+        lens = np.array(net.dilations, dtype=np.int64)
+        self._lens, self._offs = lens, np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
         with torch.inference_mode():
             h = net.inp(window.transpose(1, 2))
-            self.bufs: list[np.ndarray] = []
+            bufs = []
             for d, conv, mix in zip(net.dilations, net.convs, net.mixes):
-                self.bufs.append(np32(h[..., -d:].permute(2, 0, 1)))  # (d, B, C), oldest first
+                bufs.append(np32(h[..., -d:].permute(2, 0, 1)))  # (d, B, C), oldest first
                 h = h[..., d:] + mix(_ACT(conv(h)))
-            self.ptr = [0] * len(self.bufs)
-            self._out = self._head(np32(h[..., -1]))
-
-    @staticmethod
-    def _elu(x: np.ndarray) -> np.ndarray:
-        """ELU of ``x``, in place: max(x, 0) + expm1(min(x, 0))."""
-        neg = np.minimum(x, 0.0)
-        np.expm1(neg, out=neg)
-        np.maximum(x, 0.0, out=x)
-        x += neg
-        return x
-
-    def _head(self, h: np.ndarray) -> np.ndarray:
-        for w, b in self._dense:
-            h = h @ w
-            h += b
-            h = self._elu(h)
-        raw = h @ self._head_w
-        raw += self._head_b
-        raw[:, 0] = 0.5 * (1.0 + np.tanh(0.5 * raw[:, 0]))  # the sigmoid, without overflow
-        raw[:, 1:] = np.tanh(raw[:, 1:])
-        return raw
+            for layer in net.dense:
+                h = _ACT(layer(h))
+            raw = net.head(h[..., -1:])[..., 0]
+            out = torch.cat([torch.sigmoid(raw[:, :1]), torch.tanh(raw[:, 1:])], dim=1)
+        b = window.shape[0]
+        self._ring = np.ascontiguousarray(np.concatenate(bufs))  # (sum d, B, C)
+        self._ptr = np.zeros(len(lens), dtype=np.int64)
+        self._cat = np.empty((b, 2 * c), dtype=np.float32)
+        self._out = np32(out)
 
     def push(self, features: np.ndarray) -> None:
         """Advance by one sample: the scaled features (B, F) float32 of the newest sample
         (a departed aircraft's saturated features give saturated or NaN commands, quietly)."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            self._step(features)
+        from pilotclone.policy.stream_kernel import tcn_step
 
-    def _step(self, features: np.ndarray) -> None:
-        # numpy calls on (B, 64) arrays cost about their call overhead at batch 1: the step
-        # is written for few calls (one matmul over both taps, in-place adds)
-        h = features @ self._w_in
-        h += self._b_in
-        for i, (w_taps, b, w_mix, b_mix) in enumerate(self._taps):
-            buf, p = self.bufs[i], self.ptr[i]
-            y = np.concatenate((buf[p], h), axis=1) @ w_taps
-            y += b
-            buf[p] = h  # the oldest input (t - d) read, this sample's stored in its place
-            self.ptr[i] = (p + 1) % buf.shape[0]
-            z = self._elu(y) @ w_mix
-            z += b_mix
-            h = h + z
-        self._out = self._head(h)
+        f = np.ascontiguousarray(features, dtype=np.float32)
+        tcn_step(
+            f, self._w_in, self._b_in, self._taps, self._b_taps, self._mix, self._b_mix,
+            self._ring, self._offs, self._lens, self._ptr, self._cat, self._dense_w,
+            self._dense_b, self._head_w, self._head_b, self._out,
+        )  # fmt: skip
 
     def commands(self) -> np.ndarray:
-        """Normalised commands (B, 4) float32 of the newest window."""
-        return self._out
+        """Normalised commands (B, 4) float32 of the newest window (a copy)."""
+        return self._out.copy()
 
 
 class PolicyEnsemble(nn.Module):
