@@ -22,7 +22,7 @@ $(STAMP): $(RUN_STAMP)
 	$(BIN)/pip install --quiet -e ".[dev,ray]"
 	touch $(STAMP)
 
-# demonstrations -> behaviour cloning -> critical error -> 3 Limit-DAgger iterations -> transfer
+# demonstrations -> behaviour cloning -> critical error -> 4 Limit-DAgger iterations -> transfer
 # -> evaluation -> robustness -> report (runs/default/report.html); up-to-date stages are skipped, an
 # interrupted one continues (docs/pipeline.md). RUN_OPTS: more options, e.g. "--set KEY=VALUE".
 run: $(RUN_STAMP)
