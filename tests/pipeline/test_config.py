@@ -32,7 +32,8 @@ DOCS = Path(__file__).parents[2] / "docs" / "pipeline.md"
 def test_quick_is_the_default_loop() -> None:
     """docs/results.md "The default loop": the tcn profile's loop (the 8-g expert's thesis56
     demonstrations, the causal convolution on dcm20, four limit+dart iterations with
-    averaged weights at the 26-deg/s gate) with the critical error from 600/750/900 x
+    averaged weights at the 26-deg/s gate, 200,000 windows a retraining epoch with the newest
+    round's weighing twice) with the critical error from 600/750/900 x
     10,000/15,000/20,000 ft, two worker processes, the light robustness table."""
     c, t = load_config("quick"), load_config("tcn")
     assert c.demos == replace(t.demos, workers=2) and c.train == t.train
@@ -40,6 +41,7 @@ def test_quick_is_the_default_loop() -> None:
     assert c.critical == replace(t.critical, grid="600,750,900@10000,15000,20000", workers=2)
     assert c.dagger == t.dagger
     assert (c.dagger.method, c.dagger.iterations, c.dagger.limit_dps) == ("limit+dart", 4, 26.0)
+    assert (c.dagger.window_budget, c.dagger.newest_weight) == (200_000, 2.0)
     assert c.evaluate.grids == ("thesis56", "heldout72") and c.baselines.methods == ()
     assert c.ensemble.members == 1  # a single network
 
@@ -83,12 +85,14 @@ def test_limit_dart_profile_is_the_measured_loop() -> None:
 
 def test_tcn_profile_is_the_measured_loop() -> None:
     # docs/results.md "Networks": the limit-dart loop with the causal convolution (chunks of
-    # 8, 1,024 windows a batch) and averaged weights in its retrainings
+    # 8, 1,024 windows a batch), averaged weights in its retrainings and a window budget
     c, ld = load_config("tcn"), load_config("limit-dart")
     assert c.demos == ld.demos and c.critical == ld.critical
     assert c.train == replace(ld.train, network="tcn", chunk=8, batch_size=1024, max_epochs=60,
                               patience=10)  # fmt: skip
-    assert c.dagger == replace(ld.dagger, ema=0.995, iterations=4)
+    assert c.dagger == replace(
+        ld.dagger, ema=0.995, iterations=4, window_budget=200_000, newest_weight=2.0
+    )
 
 
 def test_robust_profile_is_the_measured_loop() -> None:
