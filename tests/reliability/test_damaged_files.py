@@ -14,7 +14,12 @@ import pytest
 from failinject import TRAIN_ARGS, Ref, run
 
 from pilotclone.aircraft import F16
-from pilotclone.data.demos import DemosMismatchError, load_manifest
+from pilotclone.data.demos import (
+    DemosMismatchError,
+    UnsealedDataWarning,
+    load_manifest,
+    unsealed_allowed,
+)
 from pilotclone.data.files import DatasetFileError, read_trajectory_table
 from pilotclone.data.windows import read_runs
 from pilotclone.learn.bc import TrainingError, read_metrics, train
@@ -82,20 +87,75 @@ def test_damaged_manifest_is_named(demos_ref: Ref, tmp_path: Path) -> None:
 def test_manifest_of_an_earlier_pilotclone(
     demos_ref: Ref, other_demos_ref: Ref, tmp_path: Path
 ) -> None:
-    """A manifest without the data's hash is checked against the data file's own record of
-    its request and row count: its own data is accepted, another dataset's is refused."""
+    """A manifest without the data's hash (its seal) is refused, naming --allow-unsealed;
+    allowed, it is checked against the data file's own record of its request and row count
+    with a warning: its own data is accepted, another dataset's is refused."""
     out = _copy(demos_ref.folder, tmp_path / "d")
     man = out / "demos" / "manifest.json"
     m = json.loads(man.read_text())
     for k in ("data_file", "data_bytes", "data_sha256"):
         m.pop(k)
     man.write_text(json.dumps(m))
-    assert load_manifest(out)["n_rows"] == 4 * 705
+    with pytest.raises(DatasetFileError, match=r"an unsealed manifest .*--allow-unsealed"):
+        load_manifest(out)
+    with unsealed_allowed(), pytest.warns(UnsealedDataWarning, match="cannot be verified"):
+        assert load_manifest(out)["n_rows"] == 4 * 705
     shutil.copyfile(
         other_demos_ref.folder / "demos" / "demos.parquet", out / "demos" / "demos.parquet"
     )
-    with pytest.raises(DemosMismatchError, match="rows of request grid 'custom', 4 points"):
+    with unsealed_allowed(), pytest.warns(UnsealedDataWarning):
+        with pytest.raises(DemosMismatchError, match="rows of request grid 'custom', 4 points"):
+            load_manifest(out)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda m: m.update(data_bytes="abc"), r"data_bytes is \"abc\", it should be an integer"),
+        (lambda m: m.pop("n_rows"), r"no 'n_rows'"),
+        (lambda m: m.pop("runs"), r"no 'runs'"),
+        (lambda m: m.pop("schema_version"), r"no 'schema_version'"),
+        (lambda m: m.update(schema_version=99), r"schema_version is 99, it should be the schema"),
+        (lambda m: m["spec"].update(speeds_fps="fast"), r"spec.speeds_fps is \"fast\""),
+        (lambda m: m["spec"].update(speeds_fps=[700, "x"]), r"spec.speeds_fps is \[700, \"x\"\]"),
+        (lambda m: m.update(n_runs=3), r"n_runs is 3, it should be the number of runs listed"),
+        (lambda m: m["runs"][0].update(success="yes"), r"runs\[0\] is .*true/false success"),
+    ],
+    ids=[
+        "bytes-text",
+        "no-rows",
+        "no-runs",
+        "no-schema",
+        "schema-99",
+        "speeds-text",
+        "speeds-mixed",
+        "n-runs",
+        "success-text",
+    ],
+)
+def test_every_manifest_key_is_typed_and_checked(demos_ref: Ref, tmp_path: Path, edit, message):
+    out = _copy(demos_ref.folder, tmp_path / "d")
+    man = out / "demos" / "manifest.json"
+    m = json.loads(man.read_text())
+    edit(m)
+    man.write_text(json.dumps(m))
+    with pytest.raises(DatasetFileError, match=rf"{man}: damaged manifest: {message}"):
         load_manifest(out)
+
+
+def test_runs_the_manifest_records_as_failed_are_failed(demos_ref: Ref, tmp_path: Path) -> None:
+    """Marking every run failed in the manifest leaves no successful run to train on."""
+    from pilotclone.aircraft import F16
+    from pilotclone.data.windows import load_runs
+
+    out = _copy(demos_ref.folder, tmp_path / "d")
+    limits = F16().control_limits
+    assert load_runs(out, "dcm20", limits).success.all()
+    man = out / "demos" / "manifest.json"
+    m = json.loads(man.read_text())
+    m["failed_runs"] = [r["run_id"] for r in m["runs"]]
+    man.write_text(json.dumps(m))
+    assert not load_runs(out, "dcm20", limits).success.any()
 
 
 # --- trajectory and round files ----------------------------------------------------------
@@ -197,8 +257,14 @@ def test_damaged_training_run_files_are_named(
 
 def test_damaged_critical_error_file_is_named(tmp_path: Path) -> None:
     p = tmp_path / "critical_error.json"
-    doc = {"aircraft": "f16", "maneuver": "split-s", "limit_dps": 26.0, "per_phase": {},
-           "cases": [], "grid": {}}  # fmt: skip
+    doc = {
+        "aircraft": "f16",
+        "maneuver": "split-s",
+        "limit_dps": 26.0,
+        "per_phase": {},
+        "cases": [],
+        "grid": {},
+    }
     p.write_text(json.dumps(doc))
     assert read_critical_error(p, aircraft="f16", maneuver="split-s").limit_dps == 26.0
     p.write_text(json.dumps(doc)[:40])

@@ -62,6 +62,13 @@ OutSimulate = Annotated[
 OutDemos = Annotated[Path, typer.Option(help="Run folder; the dataset goes to OUT/demos/.")]
 OutTrain = Annotated[Path, typer.Option(help="Training run folder to write.")]
 DemosRun = Annotated[Path, typer.Option(help="Run folder with demos/ (from `pilotclone demos`).")]
+AllowUnsealed = Annotated[
+    bool,
+    typer.Option(
+        help="Read demonstrations whose manifest lacks the data file's size and hash (its "
+        "seal), with a warning: the data cannot be verified."
+    ),
+]
 Policy = Annotated[Path | None, typer.Option(help="Checkpoint, or a training run folder.")]
 PolicyBench = Annotated[Path | None, typer.Option(help="Use this checkpoint, train none.")]
 Save = Annotated[Path | None, typer.Option(help="Write flown runs (Parquet) and figures here.")]

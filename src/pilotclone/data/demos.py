@@ -31,8 +31,12 @@ label), the reference rates the controller tracked after its envelope protection
 
 from __future__ import annotations
 
+import contextvars
 import json
-from collections.abc import Callable
+import math
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -338,8 +342,142 @@ def load_manifest(out: str | Path) -> dict[str, Any]:
             "demos/manifest.json; run `pilotclone demos --out ...`)"
         )
     manifest = _read_manifest(m, out)
+    check_manifest_fields(m, manifest)
+    if "data_sha256" not in manifest or "data_bytes" not in manifest:
+        if not _UNSEALED_ALLOWED.get():
+            raise DatasetFileError(
+                f"{m}: an unsealed manifest (no data_sha256 and data_bytes): the data file "
+                "cannot be checked against it, so an edited or swapped file would go unseen; "
+                f"rerun `pilotclone demos --out {out}` to seal it, or pass --allow-unsealed"
+            )
+        warnings.warn(
+            f"{m}: an unsealed manifest (--allow-unsealed): the data file cannot be verified",
+            UnsealedDataWarning,
+            stacklevel=2,
+        )
     _check_pair(data, m, manifest, out)
     return manifest
+
+
+class UnsealedDataWarning(UserWarning):
+    """Demonstrations read from a manifest without its data file's size and hash."""
+
+
+_UNSEALED_ALLOWED: contextvars.ContextVar[bool] = contextvars.ContextVar(
+    "unsealed_allowed", default=False
+)
+
+
+@contextmanager
+def unsealed_allowed(allow: bool = True) -> Iterator[None]:
+    """Inside, :func:`load_manifest` reads a manifest without a seal (``data_sha256`` and
+    ``data_bytes``, which every manifest pilotclone writes has) with a warning instead of
+    refusing it: the ``--allow-unsealed`` of the commands that read demonstrations."""
+    token = _UNSEALED_ALLOWED.set(allow)
+    try:
+        yield
+    finally:
+        _UNSEALED_ALLOWED.reset(token)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return (isinstance(v, int | float) and not isinstance(v, bool)) and math.isfinite(v)
+
+
+def _int_list(v: Any) -> bool:
+    return isinstance(v, list) and all(_is_int(x) for x in v)
+
+
+#: every key a manifest must hold, with its check and what it should be
+_MANIFEST_KEYS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "schema_version": (lambda v: v == SCHEMA_VERSION, f"the schema version {SCHEMA_VERSION}"),
+    "spec": (lambda v: isinstance(v, dict), "an object (the request)"),
+    "n_runs": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    "n_rows": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    "n_samples_per_run": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
+    "failed_runs": (_int_list, "a list of run ids"),
+    "runs": (
+        lambda v: isinstance(v, list) and all(isinstance(r, dict) for r in v),
+        "a list of run objects",
+    ),
+}
+_OPTIONAL_KEYS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "data_bytes": (lambda v: _is_int(v) and v >= 0, "an integer >= 0 (bytes)"),
+    "data_sha256": (
+        lambda v: isinstance(v, str) and len(v) == 64 and all(c in "0123456789abcdef" for c in v),
+        "64 hexadecimal digits",
+    ),
+    "diverged_runs": (_int_list, "a list of run ids"),
+    "skipped_points": (lambda v: isinstance(v, list), "a list"),
+    "success_rate": (lambda v: v is None or (_is_num(v) and 0 <= v <= 1), "a number in 0..1"),
+}
+_SPEC_KEYS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "speeds_fps": (
+        lambda v: isinstance(v, list) and bool(v) and all(_is_num(x) for x in v),
+        "a non-empty list of finite numbers",
+    ),
+    "altitudes_ft": (
+        lambda v: isinstance(v, list) and bool(v) and all(_is_num(x) for x in v),
+        "a non-empty list of finite numbers",
+    ),
+    "aircraft": (lambda v: isinstance(v, str) and bool(v), "an aircraft name"),
+    "xcg": (_is_num, "a finite number"),
+    "maneuver": (lambda v: v in MANEUVERS, f"one of {', '.join(MANEUVERS)}"),
+    "mode": (lambda v: v in MODES, f"one of {', '.join(MODES)}"),
+    "n_samples": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
+    "sample_dt_s": (lambda v: _is_num(v) and v > 0, "a number > 0"),
+}
+
+
+def check_manifest_fields(m: Path, manifest: dict[str, Any]) -> None:
+    """Every key of a demonstration manifest typed and in range, or a
+    :class:`~pilotclone.data.files.DatasetFileError` naming the first one that is not."""
+
+    def bad(key: str, v: Any, want: str) -> DatasetFileError:
+        shown = json.dumps(v, default=str)
+        shown = shown if len(shown) <= 40 else shown[:37] + "..."
+        return DatasetFileError(
+            f"{m}: damaged manifest: {key} is {shown}, it should be {want}; rerun `pilotclone "
+            "demos` to rewrite the dataset"
+        )
+
+    for key, (ok, want) in _MANIFEST_KEYS.items():
+        if key not in manifest:
+            raise DatasetFileError(
+                f"{m}: damaged manifest: no {key!r} ({want}); rerun `pilotclone demos` to "
+                "rewrite the dataset"
+            )
+        if not ok(manifest[key]):
+            raise bad(key, manifest[key], want)
+    for key, (ok, want) in _OPTIONAL_KEYS.items():
+        if key in manifest and not ok(manifest[key]):
+            raise bad(key, manifest[key], want)
+    spec = manifest["spec"]
+    for key, (ok, want) in _SPEC_KEYS.items():
+        if key in spec and not ok(spec[key]):
+            raise bad(f"spec.{key}", spec[key], want)
+    for key in ("speeds_fps", "altitudes_ft"):
+        if key not in spec:
+            raise DatasetFileError(
+                f"{m}: damaged manifest: no 'spec.{key}'; rerun `pilotclone demos`"
+            )
+    if len(spec["speeds_fps"]) != len(spec["altitudes_ft"]):
+        raise bad(
+            "spec.altitudes_ft",
+            spec["altitudes_ft"],
+            f"as long as spec.speeds_fps ({len(spec['speeds_fps'])})",
+        )
+    for i, r in enumerate(manifest["runs"]):
+        if not _is_int(r.get("run_id")) or not isinstance(r.get("success"), bool):
+            raise bad(f"runs[{i}]", r, "an object with an integer run_id and a true/false success")
+    if len(manifest["runs"]) != manifest["n_runs"]:
+        raise bad(
+            "n_runs", manifest["n_runs"], f"the number of runs listed ({len(manifest['runs'])})"
+        )
 
 
 def _read_manifest(m: Path, out: str | Path) -> dict[str, Any]:

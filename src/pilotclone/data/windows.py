@@ -4,7 +4,7 @@ the min-max scaler and sliding windows that index the data instead of copying it
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -117,10 +117,18 @@ LABEL_COLUMNS = tuple(f"expert_{c}" for c in CONTROL_COLUMNS)
 
 def load_runs(run_dir: str | Path, feature_set: str, limits: ControlLimits) -> Runs:
     """Read ``RUN_DIR/demos/demos.parquet`` into per-run feature and target arrays. The
-    targets are the expert's labels (``expert_*``), not whatever was commanded."""
-    load_manifest(run_dir)
+    targets are the expert's labels (``expert_*``), not whatever was commanded. A run is
+    successful when the data file and the manifest both say so (a run the manifest records
+    as failed, in ``failed_runs`` or its ``runs`` entry, is failed)."""
+    manifest = load_manifest(run_dir)
     path = Path(run_dir) / "demos" / "demos.parquet"
-    return read_runs(path, feature_set, limits, allow_nonfinite=False)
+    runs = read_runs(path, feature_set, limits, allow_nonfinite=False)
+    failed = set(manifest["failed_runs"]) | {
+        r["run_id"] for r in manifest["runs"] if r["success"] is False
+    }
+    if failed:
+        runs = replace(runs, success=runs.success & ~np.isin(runs.run_ids, sorted(failed)))
+    return runs
 
 
 def read_runs(
