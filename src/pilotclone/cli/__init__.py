@@ -16,6 +16,7 @@ matplotlib) are imported only by the command that needs them.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 
 import typer
 
@@ -26,6 +27,7 @@ from pilotclone.cli import report as report_cli
 from pilotclone.cli import run as run_cli
 from pilotclone.cli import serve as serve_cli
 from pilotclone.cli import transfer as transfer_cli
+from pilotclone.cli.errors import USER_ERROR_EXIT_CODE
 
 app = typer.Typer(
     help="pilotclone: learn an expert pilot from demonstrations and fly it in closed loop.",
@@ -72,9 +74,39 @@ app.command()(transfer_cli.transfer)
 app.command("compare-models")(transfer_cli.compare_models)
 
 
+def run_command(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: the process's arguments); its exit code.
+
+    Every user error is one line on standard error, ``error: ...``, and exit code 2: those a
+    command reports (:mod:`pilotclone.cli.errors`) and those of the command line itself (an
+    unknown command or option, a value of the wrong type, a missing option), which Click
+    would print as a framed usage block. No arguments print the help (exit code 2).
+    """
+    # typer carries its own copy of Click; its usage errors are these
+    from typer._click import exceptions as click
+
+    try:
+        code = app(args=argv, prog_name="pilotclone", standalone_mode=False)
+    except click.NoArgsIsHelpError as e:
+        typer.echo(e.format_message())
+        return USER_ERROR_EXIT_CODE
+    except click.UsageError as e:
+        where = e.ctx.command_path if e.ctx is not None else "pilotclone"
+        msg = " ".join(e.format_message().split())
+        typer.echo(f"error: {where}: {msg} (see {where} --help)", err=True)
+        return USER_ERROR_EXIT_CODE
+    except click.ClickException as e:
+        typer.echo(f"error: {' '.join(e.format_message().split())}", err=True)
+        return e.exit_code
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        return 1
+    return code if isinstance(code, int) else 0
+
+
 def main() -> None:  # pragma: no cover
     """Console-script entry point."""
-    sys.exit(app())
+    sys.exit(run_command())
 
 
-__all__ = ["app", "main"]
+__all__ = ["app", "main", "run_command"]

@@ -10,8 +10,9 @@ Every command is decorated with :func:`user_errors` (it is a context manager too
 * a :class:`~pilotclone.sim.grids.GridSpecError` (a ``--speeds``/``--altitudes`` value that
   cannot be read, or one without the other) or an
   :class:`~pilotclone.evaluate.runs.ExpertRequestError` (``--rates`` without ``--mode
-  replay``) is an error in how options were spelt: it is reported as Click reports a bad
-  option value (usage line, ``Invalid value: <message>``), also with exit code 2;
+  replay``) is an error in how options were spelt: it is raised as Click's bad option value
+  (``Invalid value: <message>``), also with exit code 2, which the console script
+  (:func:`pilotclone.cli.run_command`) prints as one ``error:`` line like every usage error;
 * anything else (a bug) propagates with its traceback.
 """
 
