@@ -82,7 +82,7 @@ def test_serve_command_answers_and_stops_on_signal(
     )
     try:
         line = proc.stderr.readline()
-        m = re.search(rf"serving {banner} on udp://(.+):(\d+) \(wire format version 1", line)
+        m = re.search(rf"serving {banner} on udp://(.+):(\d+) \(wire format version 2", line)
         assert m, line
         tp = F16().trim(750.0, 15000.0)
         client = PilotClient(m.group(1), int(m.group(2)), timeout_s=5.0)
@@ -98,7 +98,7 @@ def test_serve_command_answers_and_stops_on_signal(
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, err
-    assert "stopped: 2 datagrams, 1 steps, 1 flights, 0 timeouts, 0 errors" in err
+    assert "stopped: 2 datagrams, 1 steps, 1 flights, 0 timeouts, 0 late, 0 errors" in err
 
 
 @pytest.mark.slow  # a spawned server process importing torch: ~20 s on a loaded 2-core machine
@@ -108,9 +108,15 @@ def test_bench_server_json(policy_file: Path) -> None:
     )
     assert r.exit_code == 0, r.output
     d = strictjson.loads(r.stdout)
-    assert d["latency_frames"] == 30 and d["burst_sent"] == 300
+    assert d["latency_frames"] == 30
     assert 0 < d["rtt_p50_ms"] <= d["rtt_p99_ms"] <= d["rtt_max_ms"]
-    assert d["packets_lost"] == d["burst_sent"] - d["burst_server_received"]
-    assert d["replies_missed"] == d["burst_sent"] - d["replies_received"]
-    assert d["latency_errors"] == 0 and d["server_errors"] == 0
-    assert "dcm24, window 8, hidden 8" in d["pilot"] and d["server_cpu_ms_per_frame"] > 0
+    assert d["latency_errors"] == 0
+    rows = {(w["pilot"], w["rate_hz"]): w for w in d["rates"]}
+    assert set(rows) == {(p, hz) for p in ("learned pilot", "expert") for hz in (100, 1000, 5000)}
+    for w in rows.values():
+        assert w["sent"] == round(0.3 * w["rate_hz"]) and w["other_errors"] == 0
+        # every frame the server read got a command or SUPERSEDED, none both
+        assert w["served"] + w["superseded"] + w["missed"] == w["sent"]
+        assert w["lost"] <= w["missed"] and w["served"] > 0
+        assert w["server_cpu_ms_per_frame"] > 0
+    assert "dcm24, window 8, hidden 8" in d["pilot"]

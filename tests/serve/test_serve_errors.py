@@ -60,7 +60,7 @@ def test_malformed_datagrams_get_errors_and_the_server_keeps_serving(
         (good[:20], ErrorCode.TRUNCATED, "shorter than the 24-byte header"),
         (good[:100], ErrorCode.TRUNCATED, "100 bytes, a request is 176"),
         (good + b"\0" * 8, ErrorCode.BAD_SIZE, "184 bytes, a request is 176"),
-        (_patch(good, 4, "<H", 2), ErrorCode.BAD_VERSION, "wire version 2; this server speaks"),
+        (_patch(good, 4, "<H", 3), ErrorCode.BAD_VERSION, "wire version 3; this server speaks"),
         (_patch(good, 6, "<H", 16), ErrorCode.BAD_TYPE, "message type 16 is not a request"),
         (_patch(good, 8, "<I", 0), ErrorCode.BAD_FIELD, "session id 0 is reserved"),
         (_patch(good, 12, "<I", 8 | 3), ErrorCode.BAD_FIELD, "reserved flag bits"),

@@ -32,7 +32,7 @@ def test_request_bytes_at_the_documented_offsets() -> None:
     d = encode_request(MessageType.STEP, 0xA1B2C3D4, 2**40 + 7, 12.5, x, u, 1.25)
     assert len(d) == REQUEST_SIZE == 176
     assert d[:4] == b"PCLP"
-    assert struct.unpack_from("<HHIIQ", d, 4) == (1, 1, 0xA1B2C3D4, 3, 2**40 + 7)
+    assert struct.unpack_from("<HHIIQ", d, 4) == (2, 1, 0xA1B2C3D4, 3, 2**40 + 7)
     assert struct.unpack_from("<d", d, 24)[0] == 12.5
     assert struct.unpack_from("<13d", d, 32) == tuple(x)  # vt at 32 ... pow at 128
     assert struct.unpack_from("<d", d, 120)[0] == 12.0  # h
@@ -62,11 +62,12 @@ def test_reply_bytes_at_the_documented_offsets() -> None:
         phase=4,
         detail="x" * 60,
     )
-    assert len(d) == REPLY_SIZE == 128
-    assert struct.unpack_from("<HHIIQ", d, 4) == (1, 16, 9, 5, 44)
+    assert len(d) == REPLY_SIZE == 136
+    assert struct.unpack_from("<HHIIQ", d, 4) == (2, 16, 9, 5, 44)
     assert struct.unpack_from("<5d", d, 24) == (3.0, 0.3, 1.0, -2.0, 0.5)
     assert struct.unpack_from("<dIHh", d, 64) == (0.0, 17, 0, 4)
-    assert d[80:] == b"x" * 48  # the detail is cut to its 48 bytes
+    assert struct.unpack_from("<II", d, 80) == (0, 0)  # the age (set when sent), reserved
+    assert d[88:] == b"x" * 48  # the detail is cut to its 48 bytes
     r = decode_reply(d)
     assert r.flight_step == 17 and r.phase == 4 and r.error == ErrorCode.OK
 
@@ -74,9 +75,10 @@ def test_reply_bytes_at_the_documented_offsets() -> None:
 def test_stats_reply_layout() -> None:
     counters = {k: i * 3 for i, k in enumerate(STATS_FIELDS)}
     d = encode_stats(2, 5, counters)
-    assert len(d) == STATS_REPLY_SIZE == 208 and len(STATS_FIELDS) == 22
-    assert struct.unpack_from("<II", d, 24) == (22, 0)
-    assert struct.unpack_from("<Q", d, 32 + 8 * 21)[0] == 63  # error_pilot_failed, last
+    assert len(d) == STATS_REPLY_SIZE == 224 and len(STATS_FIELDS) == 24
+    assert struct.unpack_from("<II", d, 24) == (24, 0)
+    assert STATS_FIELDS[10] == "late" and STATS_FIELDS[-1] == "error_superseded"
+    assert struct.unpack_from("<Q", d, 32 + 8 * 23)[0] == 69  # error_superseded, last
     assert decode_stats(d) == counters
 
 

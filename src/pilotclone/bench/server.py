@@ -44,9 +44,40 @@ from pilotclone.policy import PolicyCheckpoint, PolicyConfig
 from pilotclone.sim.trajectory import Trajectory
 
 LATENCY_RATE_HZ = 100.0
-BURST_RATE_HZ = 1000.0
+#: the client rates of the sweep (frames/s), each for ``burst_seconds``
+SWEEP_RATES_HZ = (100.0, 1000.0, 5000.0)
 GOAL_P99_MS = 2.0
 _DRAIN_S = 0.5
+
+
+@dataclass(frozen=True)
+class RateRow:
+    """A client sending frames at ``rate_hz`` without waiting, for ``seconds``: how the server
+    answered. *lost*: sent frames the server never received (its STATS counter); *served*:
+    COMMAND replies; *superseded*: SUPERSEDED replies (a newer frame of the session was read
+    with it); *missed*: frames with no reply by 0.5 s after the last; *late*: replies the
+    server flagged past its deadline. Ages: the server's own (``age_us``) of the COMMAND
+    replies, and the round trip the client saw (send to reply). CPU: the server process's
+    CPU time over the run per frame it received."""
+
+    pilot: str
+    rate_hz: float
+    seconds: float
+    sent: int
+    achieved_hz: float
+    lost: int
+    served: int
+    superseded: int
+    other_errors: int
+    missed: int
+    late: int
+    age_p50_ms: float | None
+    age_p99_ms: float | None
+    age_max_ms: float | None
+    rtt_p50_ms: float | None
+    rtt_p99_ms: float | None
+    rtt_max_ms: float | None
+    server_cpu_ms_per_frame: float | None
 
 
 @dataclass(frozen=True)
@@ -64,19 +95,8 @@ class ServerBenchResult:
     latency_errors: int
     goal_p99_ms: float
     goal_met: bool
-    burst_rate_hz: float
-    burst_seconds: float
-    burst_sent: int
-    burst_rate_achieved_hz: float
-    burst_server_received: int
-    packets_lost: int
-    replies_received: int
-    replies_missed: int
-    replies_late: int
-    burst_rtt_p50_ms: float | None
-    burst_rtt_p99_ms: float | None
-    server_errors: int
-    server_cpu_ms_per_frame: float | None
+    #: one row per pilot and client rate (:class:`RateRow` as a dict)
+    rates: list[dict]
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -130,7 +150,13 @@ def _serve_child(policy: str, conn) -> None:  # runs in the spawned process
     from pilotclone.serve.server import PilotServer, policy_spec
 
     torch.set_num_threads(1)
-    server = PilotServer(policy_spec(load_policy(policy), F16(), threads=1), port=0)
+    if policy == "expert":
+        from pilotclone.serve.server import expert_spec
+
+        spec = expert_spec(F16())
+    else:
+        spec = policy_spec(load_policy(policy), F16(), threads=1)
+    server = PilotServer(spec, port=0)
     conn.send(server.address)
 
     def control() -> None:  # "cpu": this process's CPU seconds so far; anything else: stop
@@ -156,6 +182,7 @@ def run_server_benchmark(
     backend: str = "torch",
     latency_seconds: float = 10.0,
     burst_seconds: float = 10.0,
+    rates: tuple[float, ...] = SWEEP_RATES_HZ,
 ) -> ServerBenchResult:
     """Start a server process, measure, stop it (see the module's description). ``backend``:
     ``torch`` or ``onnxruntime`` (a checkpoint is exported first); an ``.onnx`` ``policy``
@@ -165,7 +192,7 @@ def run_server_benchmark(
     from pilotclone.policy.loading import ONNX_SUFFIX, load_policy
     from pilotclone.serve.client import PilotClient
     from pilotclone.serve.server import PilotServer, policy_spec
-    from pilotclone.serve.wire import MessageType, decode_reply, encode_request, header_of
+    from pilotclone.serve.wire import MessageType, encode_request
 
     if backend not in ("torch", "onnxruntime"):
         raise ValueError(f"unknown backend {backend!r}; valid: torch, onnxruntime")
@@ -193,19 +220,8 @@ def run_server_benchmark(
             f"window {cfg.window}, hidden {cfg.hidden}{', untrained' if untrained else ''},",
         )
         ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_serve_child, args=(str(policy), child), daemon=True)
-        proc.start()
+        proc, parent = _start_child(ctx, str(policy))
         try:
-            waited = time.monotonic()
-            while not parent.poll(0.2):
-                if not proc.is_alive():
-                    raise RuntimeError(
-                        f"the benchmark's pilot server process exited (code {proc.exitcode}) "
-                        "before it listened"
-                    )
-                if time.monotonic() - waited > 300.0:
-                    raise RuntimeError("the benchmark's pilot server did not start within 300 s")
             host, port = parent.recv()
             # --- peer: the same pilot in-process ---
             threads = torch.get_num_threads()
@@ -256,77 +272,24 @@ def run_server_benchmark(
                     rtts.append(time.perf_counter() - t0)
             client.reset()
             rtt_ms = np.array(rtts) * 1e3
-            before = client.stats()
-            parent.send("cpu")
-            cpu_before = parent.recv()
-            # --- 1,000 Hz without waiting ---
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-            sock.connect((host, port))
-            sid, period = 2, 1.0 / BURST_RATE_HZ
-            n_burst = int(round(burst_seconds * BURST_RATE_HZ))
-            # the flight's time goes on at 0.04 s a frame while the states cycle
-            dt = float(ts[1] - ts[0])
-            packets = [
-                encode_request(
-                    MessageType.STEP, sid, 1 + k, k * dt, *(a[k % n_frames] for a in (xs, us, ans))
-                )
-                for k in range(n_burst)
+            rows = [
+                _sweep(host, port, parent, "learned pilot", rate, burst_seconds, (ts, xs, us, ans))
+                for rate in rates
             ]
-            sent_at = np.full(n_burst, np.nan)
-            got_at = np.full(n_burst, np.nan)
-            bad_replies = 0
-
-            def collect(until: float) -> None:
-                nonlocal bad_replies
-                while True:
-                    left = until - time.perf_counter()
-                    if left <= 0:
-                        return
-                    sock.settimeout(left)
-                    try:
-                        data = sock.recv(4096)
-                    except TimeoutError:
-                        return
-                    now = time.perf_counter()
-                    _, s, seq = header_of(data)
-                    if s == sid and 1 <= seq <= n_burst:
-                        try:
-                            if decode_reply(data).type == MessageType.COMMAND:
-                                got_at[seq - 1] = now
-                                continue
-                        except Exception:
-                            pass
-                    bad_replies += 1
-
-            start = time.perf_counter()
-            for k in range(n_burst):
-                due = start + k * period
-                collect(due)
-                sent_at[k] = time.perf_counter()
-                sock.send(packets[k])
-            collect(time.perf_counter() + _DRAIN_S)
-            elapsed = sent_at[-1] - sent_at[0]
-            sock.close()
-            client.timeout_s, client.retries = 30.0, 1  # it may still be working through a backlog
-            after = client.stats()
-            parent.send("cpu")
-            server_cpu_s = parent.recv() - cpu_before
             client.end()
             client.close()
         finally:
-            parent.send("stop")
-            proc.join(timeout=10.0)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout=5.0)
-    got = np.isfinite(got_at)
-    next_due = start + (np.arange(n_burst) + 1) * period
-    late = int(np.sum(got & (got_at > next_due)))
-    burst_ms = (got_at[got] - sent_at[got]) * 1e3
-    received = after["received"] - before["received"] - 1  # less the STATS request itself
-    steps = after["steps"] - before["steps"]
-    err_keys = [k for k in after if k.startswith("error_")]
+            _stop_child(proc, parent)
+        # --- the same rates to the expert, in a server of its own ---
+        eproc, eparent = _start_child(ctx, "expert")
+        try:
+            ehost, eport = eparent.recv()
+            rows += [
+                _sweep(ehost, eport, eparent, "expert", rate, burst_seconds, (ts, xs, us, ans))
+                for rate in rates
+            ]
+        finally:
+            _stop_child(eproc, eparent)
     p99 = _pctl(rtt_ms, 99) if rtt_ms.size else float("nan")
     return ServerBenchResult(
         pilot=desc,
@@ -342,42 +305,170 @@ def run_server_benchmark(
         latency_errors=errors,
         goal_p99_ms=GOAL_P99_MS,
         goal_met=bool(p99 < GOAL_P99_MS),
-        burst_rate_hz=BURST_RATE_HZ,
-        burst_seconds=float(burst_seconds),
-        burst_sent=n_burst,
-        burst_rate_achieved_hz=float((n_burst - 1) / elapsed) if elapsed > 0 else float("nan"),
-        burst_server_received=int(received),
-        packets_lost=int(n_burst - received),
-        replies_received=int(got.sum()),
-        replies_missed=int(n_burst - got.sum()),
-        replies_late=late,
-        burst_rtt_p50_ms=_pctl(burst_ms, 50) if burst_ms.size else None,
-        burst_rtt_p99_ms=_pctl(burst_ms, 99) if burst_ms.size else None,
-        server_errors=int(sum(after[k] for k in err_keys)) + bad_replies,
-        server_cpu_ms_per_frame=1e3 * server_cpu_s / steps if steps else None,
+        rates=[asdict(r) for r in rows],
+    )
+
+
+def _start_child(ctx, policy: str):
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_serve_child, args=(policy, child), daemon=True)
+    proc.start()
+    waited = time.monotonic()
+    while not parent.poll(0.2):
+        if not proc.is_alive():
+            raise RuntimeError(
+                f"the benchmark's pilot server process exited (code {proc.exitcode}) before it "
+                "listened"
+            )
+        if time.monotonic() - waited > 300.0:
+            raise RuntimeError("the benchmark's pilot server did not start within 300 s")
+    return proc, parent
+
+
+def _stop_child(proc, parent) -> None:
+    try:
+        parent.send("stop")
+    except (BrokenPipeError, OSError):
+        pass
+    proc.join(timeout=10.0)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join(timeout=5.0)
+
+
+def _ms(v: np.ndarray, q: float | None) -> float | None:
+    if not v.size:
+        return None
+    return float(v.max()) if q is None else _pctl(v, q)
+
+
+def _sweep(host: str, port: int, conn, pilot: str, rate: float, seconds: float, frames) -> RateRow:
+    """One :class:`RateRow`: a fresh session sends at ``rate`` without waiting."""
+    from pilotclone.serve.client import PilotClient
+    from pilotclone.serve.wire import (
+        ErrorCode,
+        MessageType,
+        ReplyFlag,
+        decode_reply,
+        encode_request,
+    )
+
+    ts, xs, us, ans = frames
+    n_frames = ts.size
+    stats = PilotClient(host, port, session_id=99, timeout_s=30.0, retries=1)
+    before = stats.stats()
+    conn.send("cpu")
+    cpu_before = conn.recv()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    sock.connect((host, port))
+    sid = 1000 + int(rate)
+    n = max(1, int(round(seconds * rate)))
+    dt = float(ts[1] - ts[0])  # the flight's time goes on at 0.04 s a frame; the states cycle
+    packets = [
+        encode_request(
+            MessageType.STEP, sid, 1 + k, k * dt, *(a[k % n_frames] for a in (xs, us, ans))
+        )
+        for k in range(n)
+    ]
+    sent_at, got_at = np.full(n, np.nan), np.full(n, np.nan)
+    age = np.full(n, np.nan)
+    kind = np.zeros(n, dtype=np.int8)  # 1 served, 2 superseded, 3 other error
+    late = 0
+    sock.setblocking(False)
+
+    def collect(until: float) -> None:
+        nonlocal late
+        while True:
+            try:
+                data = sock.recv(4096)
+            except BlockingIOError:
+                if time.perf_counter() >= until:
+                    return
+                continue
+            now = time.perf_counter()
+            try:
+                r = decode_reply(data)
+            except Exception:
+                continue
+            if r.session != sid or not 1 <= r.seq <= n:
+                continue
+            j = r.seq - 1
+            got_at[j] = now
+            if r.flags & ReplyFlag.LATE:
+                late += 1
+            if r.type == MessageType.COMMAND:
+                kind[j], age[j] = 1, r.age_us / 1e3
+            elif r.error == ErrorCode.SUPERSEDED:
+                kind[j] = 2
+            else:
+                kind[j] = 3
+
+    period = 1.0 / rate
+    start = time.perf_counter()
+    for k in range(n):
+        collect(start + k * period)
+        sent_at[k] = time.perf_counter()
+        sock.send(packets[k])
+    collect(time.perf_counter() + _DRAIN_S)
+    sock.close()
+    after = stats.stats()
+    conn.send("cpu")
+    cpu_s = conn.recv() - cpu_before
+    stats.close()
+    received = after["received"] - before["received"] - 1  # less the STATS request itself
+    served = kind == 1
+    rtt = (got_at[served] - sent_at[served]) * 1e3
+    ages = age[served]
+    elapsed = sent_at[-1] - sent_at[0]
+    return RateRow(
+        pilot=pilot,
+        rate_hz=float(rate),
+        seconds=float(seconds),
+        sent=n,
+        achieved_hz=float((n - 1) / elapsed) if elapsed > 0 else float("nan"),
+        lost=int(n - received),
+        served=int(served.sum()),
+        superseded=int((kind == 2).sum()),
+        other_errors=int((kind == 3).sum()),
+        missed=int(np.sum(~np.isfinite(got_at))),
+        late=late,
+        age_p50_ms=_ms(ages, 50),
+        age_p99_ms=_ms(ages, 99),
+        age_max_ms=_ms(ages, None),
+        rtt_p50_ms=_ms(rtt, 50),
+        rtt_p99_ms=_ms(rtt, 99),
+        rtt_max_ms=_ms(rtt, None),
+        server_cpu_ms_per_frame=1e3 * cpu_s / received if received > 0 else None,
     )
 
 
 def format_server_benchmark(r: ServerBenchResult) -> str:
     goal = "met" if r.goal_met else "NOT met"
-    burst = (
-        f"p50 {r.burst_rtt_p50_ms:.3f} ms, p99 {r.burst_rtt_p99_ms:.3f} ms"
-        if r.burst_rtt_p50_ms is not None
-        else "no replies"
-    )
-    cpu = "n/a" if r.server_cpu_ms_per_frame is None else f"{r.server_cpu_ms_per_frame:.3f} ms"
-    return "\n".join(
-        [
-            f"pilot server on loopback, {r.pilot}",
-            f"round trip at {r.latency_rate_hz:.0f} Hz ({r.latency_frames} frames): p50 "
-            f"{r.rtt_p50_ms:.3f} ms, p99 {r.rtt_p99_ms:.3f} ms, max {r.rtt_max_ms:.3f} ms "
-            f"(goal p99 < {r.goal_p99_ms:g} ms: {goal}); {r.latency_errors} errors",
-            f"  same pilot in-process: p50 {r.in_process_p50_ms:.3f} ms, "
-            f"p99 {r.in_process_p99_ms:.3f} ms; the server's handling of a frame without "
-            f"sockets: p50 {r.handle_p50_ms:.3f} ms, p99 {r.handle_p99_ms:.3f} ms",
-            f"{r.burst_rate_hz:.0f} Hz client for {r.burst_seconds:g} s: {r.burst_sent} sent "
-            f"({r.burst_rate_achieved_hz:.0f} Hz achieved), {r.packets_lost} lost, "
-            f"{r.replies_missed} replies missed, {r.replies_late} late; round trip {burst}; "
-            f"{r.server_errors} errors; server CPU {cpu} a frame",
-        ]
-    )
+
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:.2f}"
+
+    lines = [
+        f"pilot server on loopback, {r.pilot}",
+        f"round trip at {r.latency_rate_hz:.0f} Hz ({r.latency_frames} frames): p50 "
+        f"{r.rtt_p50_ms:.3f} ms, p99 {r.rtt_p99_ms:.3f} ms, max {r.rtt_max_ms:.3f} ms "
+        f"(goal p99 < {r.goal_p99_ms:g} ms: {goal}); {r.latency_errors} errors",
+        f"  same pilot in-process: p50 {r.in_process_p50_ms:.3f} ms, "
+        f"p99 {r.in_process_p99_ms:.3f} ms; the server's handling of a frame without "
+        f"sockets: p50 {r.handle_p50_ms:.3f} ms, p99 {r.handle_p99_ms:.3f} ms",
+        "clients sending without waiting (a fresh session each; ms; age: the server's, "
+        "round trip: the client's):",
+        f"{'pilot':14s} {'Hz':>5s} {'sent':>6s} {'lost':>5s} {'served':>6s} {'supers.':>7s} "
+        f"{'missed':>6s} {'late':>5s} {'age p50/p99/max':>18s} {'round trip p50/p99/max':>23s} "
+        f"{'cpu/frame':>9s}",
+    ]
+    for w in r.rates:
+        lines.append(
+            f"{w['pilot']:14s} {w['rate_hz']:5.0f} {w['sent']:6d} {w['lost']:5d} "
+            f"{w['served']:6d} {w['superseded']:7d} {w['missed']:6d} {w['late']:5d} "
+            f"{f(w['age_p50_ms']) + '/' + f(w['age_p99_ms']) + '/' + f(w['age_max_ms']):>18s} "
+            f"{f(w['rtt_p50_ms']) + '/' + f(w['rtt_p99_ms']) + '/' + f(w['rtt_max_ms']):>23s} "
+            f"{f(w['server_cpu_ms_per_frame']):>9s}"
+        )
+    return "\n".join(lines)

@@ -137,15 +137,32 @@ def bench_envs(
 @user_errors()
 def bench_server(
     policy: PolicyBench = None,
-    seconds: Annotated[float, typer.Option(help="Seconds of each of the two runs.")] = 10.0,
-    backend: Annotated[str, typer.Option(help="torch or onnxruntime.")] = "torch",
+    seconds: Annotated[
+        float, typer.Option(help="Seconds of the latency run and of each rate.")
+    ] = 10.0,
+    backend: Annotated[str, typer.Option(help="torch or onnxruntime.")] = "onnxruntime",
+    rates: Annotated[
+        str, typer.Option(help="Client rates, frames/s, comma-separated (each for --seconds).")
+    ] = "100,1000,5000",
     as_json: AsJson = False,
 ) -> None:
-    """Pilot server on loopback: round trip at 100 Hz (goal p99 < 2 ms), a 1,000 Hz client."""
+    """Pilot server on loopback: round trip at 100 Hz (goal p99 < 2 ms); clients sending at
+    each rate without waiting, to the learned pilot and to the expert."""
     from pilotclone.bench.server import format_server_benchmark, run_server_benchmark
 
+    try:
+        hz = tuple(float(v) for v in rates.split(","))
+    except ValueError:
+        raise ValueError(
+            f"--rates {rates!r}: comma-separated frames/s, e.g. 100,1000,5000"
+        ) from None
+    if not hz or not all(0 < v <= 20000 for v in hz) or not 0 < seconds <= 600:
+        raise ValueError(
+            f"--rates {rates!r} --seconds {seconds:g}: rates in 0..20000 frames/s, seconds "
+            "in 0..600"
+        )
     r = run_server_benchmark(
-        policy=policy, backend=backend, latency_seconds=seconds, burst_seconds=seconds
+        policy=policy, backend=backend, latency_seconds=seconds, burst_seconds=seconds, rates=hz
     )
     typer.echo(strictjson.dumps(r.as_dict(), indent=2) if as_json else format_server_benchmark(r))
 

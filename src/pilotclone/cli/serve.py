@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import signal
 import warnings
 from typing import Annotated
@@ -55,12 +56,27 @@ def serve(
         float, typer.Option(help="Seconds without a frame after which a flight ends.")
     ] = 2.0,
     max_sessions: Annotated[int, typer.Option(help="Flights at once.")] = 64,
+    deadline_ms: Annotated[
+        float,
+        typer.Option(
+            help="A reply that leaves later than this after its frame arrived is flagged LATE "
+            "(0: no deadline)."
+        ),
+    ] = 40.0,
+    max_queue: Annotated[
+        int,
+        typer.Option(
+            help="Datagrams read in one turn; of one session's STEPs among them only the "
+            "newest is served, the others are answered SUPERSEDED."
+        ),
+    ] = 256,
     backend: Annotated[
         str,
         typer.Option(
-            help="auto (onnxruntime, the faster: a checkpoint is exported to ONNX at start, "
-            "after the export's parity check with torch; torch if onnxruntime is missing or "
-            "the export fails), torch, or onnxruntime (an export failure is an error)."
+            help="auto (onnxruntime, the faster for lstm-ae: a checkpoint is exported to ONNX "
+            "at start, after the export's parity check with torch; torch if onnxruntime is "
+            "missing or the export fails; a tcn network on torch, where it is stepped one "
+            "sample at a time), torch, or onnxruntime (an export failure is an error)."
         ),
     ] = "auto",
     threads: Annotated[int, typer.Option(help="Threads of the learned pilot's network.")] = 1,
@@ -124,8 +140,16 @@ def serve(
         level=logging.DEBUG if verbose else logging.WARNING,
         format="%(asctime)s %(levelname)s %(message)s",
     )
+    if not (math.isfinite(deadline_ms) and deadline_ms >= 0):
+        raise ServerError(f"--deadline-ms must be a number >= 0 (0: none), got {deadline_ms:g}")
     server = PilotServer(
-        spec, host, port, session_timeout_s=session_timeout, max_sessions=max_sessions
+        spec,
+        host,
+        port,
+        session_timeout_s=session_timeout,
+        max_sessions=max_sessions,
+        deadline_s=deadline_ms / 1e3 if deadline_ms > 0 else None,
+        max_queue=max_queue,
     )
     bound_host, bound_port = server.address
     if not _is_loopback(bound_host):
@@ -156,7 +180,7 @@ def serve(
     errors = {k[len("error_") :]: v for k, v in c.items() if k.startswith("error_") and v}
     typer.echo(
         f"stopped: {c['received']} datagrams, {c['steps']} steps, {c['flights_started']} "
-        f"flights, {c['timeouts']} timeouts, {sum(errors.values())} errors"
+        f"flights, {c['timeouts']} timeouts, {c['late']} late, {sum(errors.values())} errors"
         + (f" ({', '.join(f'{k} {v}' for k, v in errors.items())})" if errors else ""),
         err=True,
     )

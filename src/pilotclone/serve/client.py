@@ -184,6 +184,7 @@ class PilotClient:
                     0,
                     e.code,
                     -1,
+                    0,
                     f"unreadable reply: {e}",
                 )
             ) from None

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import logging
 import math
+import select
 import socket
 import threading
 import time
@@ -60,6 +61,8 @@ from pilotclone.serve.wire import (
     decode_request,
     encode_reply,
     encode_stats,
+    set_age,
+    step_of,
 )
 from pilotclone.sim.pilot import Pilot
 
@@ -77,6 +80,12 @@ _RECV_BYTES = 65536
 #: The socket receive buffer the server asks for: some 4,000 frames queued (a datagram takes
 #: about 1 KiB of kernel memory), 4 s at 1,000 Hz.
 RECEIVE_BUFFER_BYTES = 4 << 20
+#: Datagrams read from the socket in one turn, before any is answered: of the STEPs of one
+#: session among them only the newest is served, the others get SUPERSEDED.
+DEFAULT_MAX_QUEUE = 256
+#: A reply that leaves the server later than this after its frame arrived is flagged LATE (s):
+#: one sample period of the learned pilot (25 Hz).
+DEFAULT_DEADLINE_S = 0.04
 
 
 class PortInUseError(PilotcloneError, OSError):
@@ -149,6 +158,9 @@ def policy_spec(policy: Any, aircraft: Aircraft, *, threads: int | None = 1) -> 
 #: for a checkpoint when onnxruntime is installed and the export passes its parity check,
 #: else torch; an ``.onnx`` file always runs on onnxruntime.
 BACKENDS = ("auto", "torch", "onnxruntime")
+#: networks that ``auto`` serves on torch: stepped one sample at a time there (``TCNStream``),
+#: faster than onnxruntime's pass over the whole window each step (docs/networks.md)
+STEPPED_NETWORKS = ("tcn",)
 
 
 def _onnx_available() -> str | None:
@@ -174,7 +186,8 @@ def load_served_policy(
     :class:`~pilotclone.policy.onnx.OnnxPolicy` (onnxruntime) or a
     :class:`~pilotclone.policy.PolicyCheckpoint` (torch).
 
-    A checkpoint on ``onnxruntime`` (and on ``auto``, the default) is exported at start to a
+    A checkpoint on ``onnxruntime`` (and on ``auto``, the default, unless its network is one
+    of :data:`STEPPED_NETWORKS`, served on torch) is exported at start to a
     temporary ONNX model by :func:`~pilotclone.policy.onnx.export_onnx`, which refuses an
     export whose commands differ from torch's by more than its
     :data:`~pilotclone.policy.onnx.PARITY_ATOL`. With ``auto``, a missing onnxruntime or a
@@ -217,6 +230,10 @@ def load_served_policy(
         ac = get_aircraft(aircraft or loaded.aircraft, xcg=xcg)
         check_policy_context(loaded, ac, allow_mismatch=allow_context_mismatch, where=path)
     if backend == "torch" or is_onnx:
+        return loaded
+    if backend == "auto" and loaded.config.network in STEPPED_NETWORKS:
+        say(f"serving {path} on torch: a {loaded.config.network} network is stepped one sample "
+            "at a time there, faster than onnxruntime's pass over the whole window")  # fmt: skip
         return loaded
     missing = _onnx_available()
     if missing is not None:
@@ -312,6 +329,7 @@ class ServerCounters:
     closes: int = 0
     timeouts: int = 0
     send_failures: int = 0
+    late: int = 0
     errors: dict[ErrorCode, int] = field(
         default_factory=lambda: {c: 0 for c in ErrorCode if c != ErrorCode.OK}
     )
@@ -346,7 +364,11 @@ class PilotServer:
 
     Run it with :meth:`serve_forever` (blocks; :meth:`stop` from another thread ends it) or
     :meth:`start` (a background thread); as a context manager it starts and stops itself.
-    :meth:`handle` is the protocol without the socket (one datagram in, the reply out).
+    :meth:`handle` is the protocol without the socket (one datagram in, the reply out);
+    :meth:`serve_batch` answers the datagrams read in one turn (at most ``max_queue``): of a
+    session's STEPs among them only the newest is served, each older one gets an ERROR
+    ``SUPERSEDED``. Every reply carries its age, from its frame's arrival to its sending; one
+    older than ``deadline_s`` (None: no deadline) is flagged LATE.
     """
 
     def __init__(
@@ -360,6 +382,8 @@ class PilotServer:
         forget_after_s: float = 60.0,
         warm: bool = True,
         clock: Callable[[], float] = time.monotonic,
+        deadline_s: float | None = DEFAULT_DEADLINE_S,
+        max_queue: int = DEFAULT_MAX_QUEUE,
     ) -> None:
         if not session_timeout_s > 0 or not math.isfinite(session_timeout_s):
             raise ServerError(f"session timeout must be > 0 s, got {session_timeout_s}")
@@ -367,6 +391,12 @@ class PilotServer:
             raise ServerError(f"max sessions must be an integer >= 1, got {max_sessions!r}")
         if not (isinstance(port, int) and 0 <= port <= 65535):
             raise ServerError(f"port must be 0..65535, got {port!r}")
+        if deadline_s is not None and not (deadline_s > 0 and math.isfinite(deadline_s)):
+            raise ServerError(f"deadline must be a number of ms > 0, got {deadline_s * 1e3:g}")
+        if not (isinstance(max_queue, int) and 1 <= max_queue <= 65536):
+            raise ServerError(f"max queue must be an integer 1..65536, got {max_queue!r}")
+        self.deadline_s = deadline_s
+        self.max_queue = max_queue
         self.spec = spec
         self.session_timeout_s = float(session_timeout_s)
         self.max_sessions = max_sessions
@@ -417,37 +447,84 @@ class PilotServer:
         self.stop()
 
     def serve_forever(self) -> None:
-        """Answer datagrams until :meth:`stop` (or KeyboardInterrupt)."""
+        """Answer datagrams until :meth:`stop` (or KeyboardInterrupt): wait for one, read
+        every one queued behind it (up to ``max_queue``), answer them (:meth:`serve_batch`)."""
         sock = self._sock
-        sock.settimeout(SWEEP_INTERVAL_S)
+        sock.setblocking(False)
         buf = bytearray(_RECV_BYTES)
         view = memoryview(buf)
         last_sweep = self._clock()
+
+        def send(reply: bytes, addr: tuple) -> None:
+            try:
+                sock.sendto(reply, addr)
+                self.stats.replies += 1
+            except OSError:
+                self.stats.send_failures += 1
+
         while not self._stopping.is_set():
             try:
-                n, addr = sock.recvfrom_into(buf)
-            except TimeoutError:
-                n, addr = -1, None
-            except OSError:
-                if self._stopping.is_set():
-                    break
-                continue  # e.g. an ICMP error reported on the socket: nothing to answer
-            now = self._clock()
-            if addr is not None:
+                ready, _, _ = select.select([sock], [], [], SWEEP_INTERVAL_S)
+            except (OSError, ValueError):  # the socket was closed by stop()
+                break
+            batch: list[tuple[bytes, tuple, float]] = []
+            while ready and len(batch) < self.max_queue:
                 try:
-                    reply = self.handle(bytes(view[:n]), addr, now)
-                except Exception:  # a bug: log it, keep serving
-                    log.exception("unexpected error handling a datagram from %s", addr)
-                    reply = None
-                if reply is not None:
-                    try:
-                        sock.sendto(reply, addr)
-                        self.stats.replies += 1
-                    except OSError:
-                        self.stats.send_failures += 1
+                    n, addr = sock.recvfrom_into(buf)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    if self._stopping.is_set():
+                        break
+                    continue  # e.g. an ICMP error reported on the socket: nothing to answer
+                batch.append((bytes(view[:n]), addr, self._clock()))
+            if batch:
+                self.serve_batch(batch, send)
+            now = self._clock()
             if now - last_sweep >= SWEEP_INTERVAL_S:
                 self.sweep(now)
                 last_sweep = now
+
+    def serve_batch(
+        self, batch: list[tuple[bytes, tuple, float]], send: Callable[[bytes, tuple], None]
+    ) -> None:
+        """Answer ``batch``, the datagrams read in one turn as (data, address, arrival clock
+        seconds), in order, each reply passed to ``send`` as soon as it is made: a STEP with a
+        newer STEP of the same session later in the batch gets an ERROR ``SUPERSEDED`` (not
+        applied), every other datagram :meth:`handle`'s reply. Each reply gets its age and,
+        past the deadline, the LATE flag."""
+        newest: dict[tuple[str, int, int], int] = {}
+        steps = []
+        for data, addr, _ in batch:
+            k = step_of(data)
+            steps.append(k)
+            if k is not None:
+                key = (str(addr[0]), int(addr[1]), k[0])
+                newest[key] = max(newest.get(key, k[1]), k[1])
+        for (data, addr, arrived), k in zip(batch, steps):
+            try:
+                if k is not None and k[1] < newest[(str(addr[0]), int(addr[1]), k[0])]:
+                    self.stats.received += 1
+                    reply: bytes | None = self._error(
+                        ErrorCode.SUPERSEDED,
+                        f"superseded by seq {newest[(str(addr[0]), int(addr[1]), k[0])]}",
+                        k[0],
+                        k[1],
+                    )
+                else:
+                    reply = self.handle(data, addr, arrived)
+            except Exception:  # a bug: log it, keep serving
+                log.exception("unexpected error handling a datagram from %s", addr)
+                reply = None
+            if reply is None:
+                continue
+            out = bytearray(reply)
+            age = self._clock() - arrived
+            late = self.deadline_s is not None and age > self.deadline_s
+            if late:
+                self.stats.late += 1
+            set_age(out, age, late)
+            send(bytes(out), addr)
 
     # --- counters --------------------------------------------------------------------------
     def counters(self) -> dict[str, int]:
@@ -464,6 +541,7 @@ class PilotServer:
             "closes": s.closes,
             "timeouts": s.timeouts,
             "send_failures": s.send_failures,
+            "late": s.late,
         }
         out.update({f"error_{c.name.lower()}": n for c, n in s.errors.items()})
         assert tuple(out) == STATS_FIELDS

@@ -1,4 +1,4 @@
-"""The pilot server's wire format, version 1: fixed-size little-endian UDP datagrams.
+"""The pilot server's wire format, version 2: fixed-size little-endian UDP datagrams.
 
 The byte-level specification, with offsets, is ``docs/wire-format.md``; this module is its
 implementation, shared by the server (:mod:`pilotclone.serve.server`) and the client
@@ -6,7 +6,7 @@ implementation, shared by the server (:mod:`pilotclone.serve.server`) and the cl
 
     offset  size  type     field
     0       4     bytes    magic  b"PCLP"
-    4       2     u16      version (1)
+    4       2     u16      version (2)
     6       2     u16      message type (:class:`MessageType`)
     8       4     u32      session id (chosen by the client, not 0)
     12      4     u32      flags (:class:`RequestFlag` / :class:`ReplyFlag`)
@@ -35,16 +35,21 @@ from pilotclone.aircraft.base import CONTROL_NAMES, N_CONTROLS, N_STATES, STATE_
 from pilotclone.errors import PilotcloneError
 
 MAGIC = b"PCLP"
-VERSION = 1
+VERSION = 2
+#: What changed from version 1: the reply's age field (u32 microseconds) and a reserved u32
+#: before the detail (a reply is 136 bytes, was 128), the SUPERSEDED error, the LATE flag and
+#: the ``late`` counter. A version-1 client is refused.
 
 _HEADER = struct.Struct("<4sHHIIQ")
 _REQUEST = struct.Struct(f"<4sHHIIQd{N_STATES}d{N_CONTROLS}dd")
-_REPLY = struct.Struct(f"<4sHHIIQd{N_CONTROLS}ddIHh48s")
+_REPLY = struct.Struct(f"<4sHHIIQd{N_CONTROLS}ddIHhII48s")
 DETAIL_BYTES = 48
+#: byte offset of the reply's age field (u32, microseconds)
+AGE_OFFSET = 80
 
 HEADER_SIZE = _HEADER.size  # 24
 REQUEST_SIZE = _REQUEST.size  # 176
-REPLY_SIZE = _REPLY.size  # 128
+REPLY_SIZE = _REPLY.size  # 136
 
 
 class MessageType(IntEnum):
@@ -83,6 +88,7 @@ class ReplyFlag(IntFlag):
     FINISHED = 4  #: the pilot's own phase machine has finished the maneuver
     FLIGHT_ENDED = 8  #: the session's flight was ended (PILOT_FAILED); the next STEP starts one
     TIMED_OUT = 16  #: the session's previous flight had timed out before this request
+    LATE = 32  #: the reply left the server later than its deadline after the frame arrived
 
 
 class ErrorCode(IntEnum):
@@ -101,6 +107,7 @@ class ErrorCode(IntEnum):
     BUSY = 10  #: every flight slot is taken (``max_sessions``)
     MISSING_FIELD = 11  #: power or load factor not given and this server cannot compute it
     PILOT_FAILED = 12  #: the pilot raised or gave non-finite commands; the flight was ended
+    SUPERSEDED = 13  #: a newer STEP of the session arrived before this one was served: not applied
 
 
 #: The counters of a STATS_REPLY, in order (u64 each): totals, then errors by code.
@@ -115,6 +122,7 @@ STATS_FIELDS: tuple[str, ...] = (
     "closes",
     "timeouts",
     "send_failures",
+    "late",
     *(f"error_{c.name.lower()}" for c in ErrorCode if c != ErrorCode.OK),
 )
 _STATS_REPLY = struct.Struct(f"<4sHHIIQII{len(STATS_FIELDS)}Q")
@@ -169,6 +177,8 @@ class Reply:
     flight_step: int
     error: ErrorCode
     phase: int
+    #: microseconds from the frame's arrival at the server to the reply's sending
+    age_us: int
     detail: str
 
 
@@ -306,8 +316,11 @@ def encode_reply(
     error: ErrorCode = ErrorCode.OK,
     phase: int = -1,
     detail: str = "",
+    age_us: int = 0,
 ) -> bytes:
-    """A COMMAND, ACK or ERROR datagram; ``detail`` is cut to 48 ASCII bytes."""
+    """A COMMAND, ACK or ERROR datagram; ``detail`` is cut to 48 ASCII bytes; ``age_us``
+    the reply's age (microseconds from the frame's arrival; the server writes it when it
+    sends the reply, :func:`set_age`)."""
     c = (math.nan,) * N_CONTROLS if commands is None else np.asarray(commands, np.float64).tolist()
     text = detail.encode("ascii", "replace")[:DETAIL_BYTES]
     return _REPLY.pack(
@@ -323,8 +336,19 @@ def encode_reply(
         flight_step,
         int(error),
         phase,
+        min(max(int(age_us), 0), 2**32 - 1),
+        0,
         text,
     )
+
+
+def set_age(reply: bytearray, age_s: float, late: bool) -> None:
+    """Write the age (seconds, stored in microseconds) into a reply about to be sent, and the
+    LATE flag when ``late``."""
+    struct.pack_into("<I", reply, AGE_OFFSET, min(max(round(age_s * 1e6), 0), 2**32 - 1))
+    if late:
+        (flags,) = struct.unpack_from("<I", reply, 12)
+        struct.pack_into("<I", reply, 12, flags | int(ReplyFlag.LATE))
 
 
 def decode_reply(data: bytes) -> Reply:
@@ -350,7 +374,8 @@ def decode_reply(data: bytes) -> Reply:
         flight_step=v[12],
         error=err,
         phase=v[14],
-        detail=v[15].rstrip(b"\0").decode("ascii", "replace"),
+        age_us=v[15],
+        detail=v[17].rstrip(b"\0").decode("ascii", "replace"),
     )
 
 
@@ -390,3 +415,14 @@ def header_of(data: bytes) -> tuple[int, int, int]:
         return 0, 0, 0
     _, _, mtype, session, _, seq = _HEADER.unpack_from(data)
     return mtype, session, seq
+
+
+def step_of(data: bytes) -> tuple[int, int] | None:
+    """(session, seq) of a datagram that is a STEP of this version and size (its body
+    unchecked), else None: what the server needs to tell which STEP of a session is newest."""
+    if len(data) != REQUEST_SIZE or data[:4] != MAGIC:
+        return None
+    _, version, mtype, session, _, seq = _HEADER.unpack_from(data)
+    if version != VERSION or mtype != MessageType.STEP:
+        return None
+    return session, seq
