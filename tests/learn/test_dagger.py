@@ -395,3 +395,59 @@ def test_a_policy_of_another_experts_demonstrations_is_refused(
     r = CliRunner().invoke(app, args)
     assert r.exit_code != 0
     assert "expert: 'ndi' -> 'ndi:max-g=8'" in r.output and not out.exists()
+
+
+def test_a_new_method_is_one_class_that_the_loop_cli_and_pipeline_take(
+    bc_policy: Path, small_demos: Path, tmp_path: Path
+) -> None:
+    """A method added by registering one class: the loop flies it, `pilotclone dagger
+    --method` and the pipeline's `dagger.method` accept it, with no other edit."""
+    from typer.testing import CliRunner
+
+    from pilotclone.cli import app
+    from pilotclone.learn.dagger import (
+        METHOD_CLASSES,
+        AllVisited,
+        Method,
+        RoundSetup,
+        register_method,
+    )
+    from pilotclone.pipeline.config import load_config
+
+    @register_method
+    class CleanExpert(Method):
+        """The expert alone, without noise: every sample (the demonstrations again)."""
+
+        name = "clean-expert"
+
+        def fly(self, r: RoundSetup):
+            traj = r.fly(r.expert)
+            return traj, AllVisited().select(traj), {**r.info, "hand_overs": 0}
+
+    try:
+        assert DaggerConfig(method="clean-expert").method == "clean-expert"
+        assert load_config("quick", overrides=["dagger.method=clean-expert"]).dagger.method == (
+            "clean-expert"
+        )
+        out = tmp_path / "loop"
+        args = ["dagger", "--policy", str(bc_policy), "--demos", str(small_demos), "--out",
+                str(out), "--method", "clean-expert", "--iterations", "1", "--epochs", "1",
+                "--train-grid", "650,800@12000", "--eval-grid", "700@14000"]  # fmt: skip
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 0, r.output
+        man = json.loads((out / "rounds" / "round-000.json").read_text())
+        # the expert flew both training points alone; every sample is a label
+        assert man["expert_flown_fraction"] == 1.0 and man["labels_aggregated"] == 2 * 705
+    finally:
+        METHOD_CLASSES.pop("clean-expert", None)
+    with pytest.raises(UnknownNameError, match="valid: limit, dagger, dart, limit\\+dart"):
+        DaggerConfig(method="clean-expert")
+
+
+def test_beta_schedules_are_objects_the_cli_can_choose() -> None:
+    exp = DaggerConfig(beta0=0.8, beta_decay=0.5, iterations=4)
+    lin = DaggerConfig(beta0=0.8, beta_schedule="linear", iterations=4)
+    assert [exp.beta(i) for i in (1, 2, 3)] == [0.8, 0.4, 0.2]
+    assert [lin.beta(i) for i in (1, 2, 3, 4)] == pytest.approx([0.8, 0.6, 0.4, 0.2])
+    with pytest.raises(UnknownNameError, match="valid: exponential, linear"):
+        DaggerConfig(beta_schedule="cosine")

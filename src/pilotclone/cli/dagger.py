@@ -10,7 +10,15 @@ import typer
 from pilotclone import strictjson
 from pilotclone.cli.demos import ExecutorName, Expert, RayAddress, open_executor
 from pilotclone.cli.errors import user_errors
-from pilotclone.cli.options import Aircraft, AllowContextMismatch, AsJson, Seed, Workers, Xcg
+from pilotclone.cli.options import (
+    Aircraft,
+    AllowContextMismatch,
+    AllowUnsealed,
+    AsJson,
+    Seed,
+    Workers,
+    Xcg,
+)
 
 
 @user_errors()
@@ -116,6 +124,13 @@ def dagger(
     ] = 10.0,
     lead_in: Annotated[float, typer.Option(help="Seconds before a hand-over kept.")] = 1.0,
     beta0: Annotated[float, typer.Option(help="DAgger: expert share, iteration 1.")] = 0.5,
+    beta_schedule: Annotated[
+        str,
+        typer.Option(
+            help="DAgger: the expert share's schedule over the iterations: exponential "
+            "(beta0 x decay^(i-1)) or linear (to 0 after the last iteration)."
+        ),
+    ] = "exponential",
     noise: Annotated[float, typer.Option(help="DART: noise, fraction of limits.")] = 0.05,
     epochs: Annotated[int, typer.Option(help="Epoch limit of each retraining.")] = 10,
     lr: Annotated[
@@ -163,6 +178,18 @@ def dagger(
             "per round; evaluation stays undisturbed) or none."
         ),
     ] = "none",
+    train_grid: Annotated[
+        str,
+        typer.Option(
+            help="Grid the rounds are flown on (a name, or SPEEDS@ALTITUDES such as "
+            "600:900:50@10000,20000); it also chooses each retraining's epoch and the final "
+            "iteration."
+        ),
+    ] = "thesis56",
+    eval_grid: Annotated[
+        list[str] | None,
+        typer.Option(help="Grids the pure learned pilot is evaluated on (repeat the option)."),
+    ] = None,
     from_scratch: Annotated[
         bool, typer.Option(help="Retrain from scratch instead of a warm start.")
     ] = False,
@@ -171,74 +198,84 @@ def dagger(
     seed: Seed = 0,
     resume: Annotated[bool, typer.Option(help="Continue the loop in OUT.")] = False,
     allow_context_mismatch: AllowContextMismatch = False,
+    allow_unsealed: AllowUnsealed = False,
 ) -> None:
     """Limit-DAgger (and classic DAgger / DART): fly, aggregate, retrain, evaluate. The
     starting policy is refused on another aircraft, xcg, sample period, control mode or
     expert (the loop's labels are those of the demonstrations' expert) than it was trained
     in, unless --allow-context-mismatch."""
-    from pilotclone.data.demos import load_manifest
-    from pilotclone.learn.critical import read_critical_error
-    from pilotclone.learn.dagger import DaggerConfig, DaggerError, run_dagger
-    from pilotclone.policy.checkpoint import load_checkpoint
-    from pilotclone.sim.experts import check_expert
+    from pilotclone.data.demos import unsealed_allowed
 
-    if method in ("limit", "limit+dart") and critical is None and limit is None:
-        raise DaggerError(
-            "Limit-DAgger needs the critical limit: --critical FILE (from `pilotclone "
-            "critical-error`) or --limit DEG_PER_S"
-        )
-    # the loop's expert (learn.dagger.run_dagger) is the demonstrations': it labels the rounds
-    who = check_expert(load_manifest(demos)["spec"].get("expert") or "ndi")
-    if critical is not None:
-        limit = read_critical_error(
-            critical, aircraft=aircraft, maneuver="split-s", expert=who
-        ).limit_dps
-    cfg = DaggerConfig(
-        method=method,
-        iterations=iterations,
-        limit_dps=limit,
-        margin=margin,
-        hand_back=hand_back,
-        reference=reference,
-        envelope_guard=envelope_guard,
-        guard_max_g=guard_max_g,
-        guard_back_g=guard_back_g,
-        limit_weight=limit_weight,
-        recovery_limit_dps=recovery_limit or None,
-        lead_in_s=lead_in,
-        beta0=beta0,
-        dart_noise=noise,
-        offsets=offsets,
-        round_disturbance=turbulence,
-        max_epochs=epochs,
-        lr=lr,
-        window_budget=window_budget,
-        newest_weight=newest_weight,
-        ema=ema,
-        select=select,
-        warm_start=not from_scratch,
-        seed=seed,
-    )
-    from pilotclone.aircraft import get_aircraft
-    from pilotclone.policy.context import check_policy_context
+    with unsealed_allowed(allow_unsealed):
+        from pilotclone.data.demos import load_manifest
+        from pilotclone.learn.critical import read_critical_error
+        from pilotclone.learn.dagger import METHOD_CLASSES, DaggerConfig, DaggerError, run_dagger
+        from pilotclone.policy.checkpoint import load_checkpoint
+        from pilotclone.sim.experts import check_expert
 
-    # a clear error before any flying: missing, damaged or unsafe, or of another context
-    check_policy_context(
-        load_checkpoint(policy),
-        get_aircraft(aircraft, xcg=xcg),
-        allow_mismatch=allow_context_mismatch,
-        expert=who,
-        where=policy,
-    )
-    res = run_dagger(
-        policy, demos, out, cfg, aircraft=aircraft, xcg=xcg, resume=resume, progress=typer.echo
-    )
-    grids = list(cfg.eval_grids)
-    typer.echo(f"{'iter':>4} " + " ".join(f"{g:>10}" for g in grids) + "  labels  hand-overs")
-    for r in res.rows:
-        cells = " ".join(f"{str(r[g + '_success']) + '/' + str(r[g + '_runs']):>10}" for g in grids)
-        typer.echo(
-            f"{r['iteration']:>4} {cells} {r.get('labels_aggregated') or 0:>7} "
-            f"{r.get('hand_overs') or 0:>10}"
+        needs_limit = method in METHOD_CLASSES and METHOD_CLASSES[method].needs_limit
+        if needs_limit and critical is None and limit is None:
+            raise DaggerError(
+                "Limit-DAgger needs the critical limit: --critical FILE (from `pilotclone "
+                "critical-error`) or --limit DEG_PER_S"
+            )
+        # the loop's expert (learn.dagger.run_dagger) is the demonstrations': it labels the rounds
+        who = check_expert(load_manifest(demos)["spec"].get("expert") or "ndi")
+        if critical is not None:
+            limit = read_critical_error(
+                critical, aircraft=aircraft, maneuver="split-s", expert=who
+            ).limit_dps
+        cfg = DaggerConfig(
+            method=method,
+            iterations=iterations,
+            limit_dps=limit,
+            margin=margin,
+            hand_back=hand_back,
+            reference=reference,
+            envelope_guard=envelope_guard,
+            guard_max_g=guard_max_g,
+            guard_back_g=guard_back_g,
+            limit_weight=limit_weight,
+            recovery_limit_dps=recovery_limit or None,
+            lead_in_s=lead_in,
+            beta0=beta0,
+            beta_schedule=beta_schedule,
+            dart_noise=noise,
+            offsets=offsets,
+            round_disturbance=turbulence,
+            max_epochs=epochs,
+            lr=lr,
+            window_budget=window_budget,
+            newest_weight=newest_weight,
+            ema=ema,
+            select=select,
+            train_grid=train_grid,
+            eval_grids=tuple(eval_grid) if eval_grid else ("thesis56", "heldout72"),
+            warm_start=not from_scratch,
+            seed=seed,
         )
-    typer.echo(f"final policy: {res.final_policy} (iteration {res.selected})")
+        from pilotclone.aircraft import get_aircraft
+        from pilotclone.policy.context import check_policy_context
+
+        # a clear error before any flying: missing, damaged or unsafe, or of another context
+        check_policy_context(
+            load_checkpoint(policy),
+            get_aircraft(aircraft, xcg=xcg),
+            allow_mismatch=allow_context_mismatch,
+            expert=who,
+            where=policy,
+        )
+        res = run_dagger(
+            policy, demos, out, cfg, aircraft=aircraft, xcg=xcg, resume=resume, progress=typer.echo
+        )
+        grids = list(cfg.eval_grids)
+        typer.echo(f"{'iter':>4} " + " ".join(f"{g:>10}" for g in grids) + "  labels  hand-overs")
+        for r in res.rows:
+            cells = " ".join(
+                f"{str(r[g + '_success']) + '/' + str(r[g + '_runs']):>10}" for g in grids
+            )
+            typer.echo(
+                f"{r['iteration']:>4} {cells} {r.get('labels_aggregated') or 0:>7} "
+                f"{r.get('hand_overs') or 0:>10}"
+            )
+        typer.echo(f"final policy: {res.final_policy} (iteration {res.selected})")

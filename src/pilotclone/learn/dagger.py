@@ -5,7 +5,8 @@ method selects as new training data (labelled by the guided expert at the visite
 retrains (warm start from the previous policy by default) on the demonstrations plus every
 round so far, and evaluates the pure learned pilot on the training and held-out grids.
 
-Methods (the aggregation strategy is a small object, :data:`STRATEGIES`):
+Methods (each a :class:`Method` object, registered in :data:`METHOD_CLASSES`; the samples it
+aggregates chosen by a small strategy object, :class:`CriticalData` or :class:`AllVisited`):
 
 * ``limit`` — Limit-DAgger: the gate (:class:`~pilotclone.sim.gate.GatedPilot`) lets the
   learned pilot fly until its rate-tracking error passes the critical limit (from the
@@ -82,6 +83,7 @@ from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
 from pilotclone.sim.turbulence import SEVERITIES
 
+#: the built-in methods (every registered one: :data:`METHOD_CLASSES`)
 METHODS = ("limit", "dagger", "dart", "limit+dart")
 #: what a round may be flown in: turbulence only. It blows on the true aircraft, which the
 #: learned pilot and the expert both see as it is, so the expert's label is its command at the
@@ -155,16 +157,16 @@ class DaggerConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise UnknownNameError("method", self.method, METHODS)
+        if self.method not in METHOD_CLASSES:
+            raise UnknownNameError("method", self.method, tuple(METHOD_CLASSES))
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise DaggerError(f"iterations must be an integer >= 1, got {self.iterations!r}")
         if self.reference not in REFERENCES:
             raise UnknownNameError("gate reference", self.reference, REFERENCES)
         if self.select not in SELECTIONS:
             raise UnknownNameError("epoch selection", self.select, SELECTIONS)
-        if self.beta_schedule not in ("exponential", "linear"):
-            raise UnknownNameError("beta schedule", self.beta_schedule, ("exponential", "linear"))
+        if self.beta_schedule not in BETA_SCHEDULES:
+            raise UnknownNameError("beta schedule", self.beta_schedule, tuple(BETA_SCHEDULES))
         if self.recovery_limit_dps is not None and not self.recovery_limit_dps > 0:
             raise DaggerError(f"recovery_limit_dps must be positive, got {self.recovery_limit_dps}")
         if self.limit_dps is not None and not self.limit_dps > 0:
@@ -206,6 +208,14 @@ class DaggerConfig:
             raise DaggerError("margin must be > 0, lead_in_s and dart_noise >= 0")
         if not 0.0 <= self.beta0 <= 1.0:
             raise DaggerError(f"beta0 must be in [0, 1], got {self.beta0}")
+        if not self.eval_grids:
+            raise DaggerError("eval_grids: give at least one grid to evaluate the pilot on")
+        for what, g in [("train grid", self.train_grid)] + [("eval grid", e) for e in
+                                                             self.eval_grids]:  # fmt: skip
+            try:
+                spec_points(g)
+            except PilotcloneError as e:
+                raise DaggerError(f"{what} {g!r}: {e}") from None
 
     def envelope(self) -> Envelope:
         """The envelope guard's bands: the default lower load factor and alpha bands, the
@@ -213,15 +223,44 @@ class DaggerConfig:
         return Envelope(n_g=(Envelope.n_g[0], self.guard_max_g), back_n_g=self.guard_back_g)
 
     def beta(self, iteration: int) -> float:
-        """The expert's share of classic DAgger's mixture at ``iteration`` (1-based)."""
-        if self.beta_schedule == "linear":
-            return max(0.0, self.beta0 * (1.0 - (iteration - 1) / self.iterations))
-        return self.beta0 * self.beta_decay ** (iteration - 1)
+        """The expert's share of classic DAgger's mixture at ``iteration`` (1-based), by the
+        configured schedule (:data:`BETA_SCHEDULES`)."""
+        return BETA_SCHEDULES[self.beta_schedule](self).beta(iteration)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["eval_grids"] = list(self.eval_grids)
         return d
+
+
+# --- classic DAgger's beta schedules ----------------------------------------------------------
+@dataclass(frozen=True)
+class ExponentialBeta:
+    """``beta_i = beta0 * decay^(i-1)`` (Ross et al. 2011's schedule)."""
+
+    beta0: float
+    decay: float
+
+    def beta(self, iteration: int) -> float:
+        return self.beta0 * self.decay ** (iteration - 1)
+
+
+@dataclass(frozen=True)
+class LinearBeta:
+    """``beta0`` falling linearly to 0 after the last of ``iterations``."""
+
+    beta0: float
+    iterations: int
+
+    def beta(self, iteration: int) -> float:
+        return max(0.0, self.beta0 * (1.0 - (iteration - 1) / self.iterations))
+
+
+#: each schedule by name, built from the loop's config
+BETA_SCHEDULES: dict[str, Callable[[DaggerConfig], ExponentialBeta | LinearBeta]] = {
+    "exponential": lambda c: ExponentialBeta(c.beta0, c.beta_decay),
+    "linear": lambda c: LinearBeta(c.beta0, c.iterations),
+}
 
 
 # --- pilots that only the loop needs ---------------------------------------------------------
@@ -314,9 +353,6 @@ class AllVisited:
         return np.isfinite(traj.states).all(axis=2)
 
 
-STRATEGIES = {"limit": CriticalData, "dagger": AllVisited, "dart": AllVisited}
-
-
 def join_trajectories(first: Trajectory, second: Trajectory) -> Trajectory:
     """``first``'s runs then ``second``'s, one trajectory (same samples, same aircraft): the
     pilot indices of ``second`` move past ``first``'s names, its names that ``first`` lacks are
@@ -375,6 +411,163 @@ def round_complete(rounds_dir: Path, k: int) -> bool:
         return False
 
 
+@dataclass(frozen=True)
+class RoundSetup:
+    """What a method needs to fly round ``iteration``: the config, the learned policy, the
+    aircraft, the starts (the trim points, and their offset copies), the guided expert, the
+    round's seed, and the hooks ``rollout`` takes (offsets, turbulence)."""
+
+    cfg: DaggerConfig
+    policy: PolicyCheckpoint
+    ac: Aircraft
+    trims: list[TrimPoint]
+    iteration: int
+    expert_flight: Trajectory | None
+    expert: ExpertPilot
+    seed: int
+    perturb: Callable[[int, np.ndarray], np.ndarray | None] | None
+    wind: Any
+    info: dict[str, Any]
+    #: the same setup made again (its own expert, offsets and turbulence state): for a method
+    #: that flies two kinds of run from the same starts
+    again: Callable[[], RoundSetup]
+
+    def fly(self, pilot: Any) -> Trajectory:
+        return rollout(self.ac, pilot, self.trims, maneuver="split-s", perturb=self.perturb,
+                       disturbance=self.wind)  # fmt: skip
+
+
+class Method:
+    """One interactive-imitation method: how a round is flown and which of its samples are
+    aggregated. A subclass names itself (``name``), says whether it needs the gate's critical
+    limit (``needs_limit``) and implements :meth:`fly`; :func:`register_method` makes the loop,
+    the CLI (``--method``) and the pipeline (``dagger.method``) offer it."""
+
+    name: str = ""
+    #: flies the gate: needs ``DaggerConfig.limit_dps`` (or a critical-error file)
+    needs_limit: bool = False
+    #: what ``pilotclone dagger --help`` says of it
+    summary: str = ""
+
+    def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
+        """The round's trajectory, its aggregated samples (B, T) and what the method did."""
+        raise NotImplementedError
+
+
+#: every method by name (:func:`register_method`)
+METHOD_CLASSES: dict[str, type[Method]] = {}
+
+
+def register_method(cls: type[Method]) -> type[Method]:
+    """Class decorator: offer ``cls`` as the method ``cls.name``."""
+    if not cls.name or cls.name in METHOD_CLASSES:
+        raise ValueError(f"a DAgger method needs a new name, got {cls.name!r}")
+    METHOD_CLASSES[cls.name] = cls
+    return cls
+
+
+@register_method
+class LimitDagger(Method):
+    """Limit-DAgger: the gated learned pilot; its critical data aggregated."""
+
+    name, needs_limit, summary = "limit", True, "Limit-DAgger (the gate)"
+
+    def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
+        cfg = r.cfg
+        if cfg.limit_dps is None:
+            raise DaggerError("Limit-DAgger needs a critical limit: give limit_dps or a file")
+        pilot = GatedPilot(
+            PolicyPilot.for_aircraft(r.policy, r.ac),
+            r.expert,
+            cfg.limit_dps,
+            margin=cfg.margin,
+            hand_back=cfg.hand_back,
+            reference=cfg.reference,
+            expert_flight=r.expert_flight,
+            envelope=cfg.envelope() if cfg.envelope_guard else None,
+            recovery_limit_dps=cfg.recovery_limit_dps,
+        )
+        traj = r.fly(pilot)
+        info = {
+            **r.info,
+            "hand_overs": int(pilot.hand_overs.sum()),
+            "hand_overs_envelope": int(pilot.hand_overs_envelope.sum()),
+            "threshold_dps": pilot.threshold_dps,
+        }
+        return traj, CriticalData(cfg.lead_in_s).select(traj), info
+
+
+@register_method
+class ClassicDagger(Method):
+    """Classic DAgger: the mixture of expert and learned pilot; every visited sample."""
+
+    name, summary = "dagger", "classic DAgger (the mixture)"
+
+    def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
+        beta = r.cfg.beta(r.iteration)
+        pilot = MixturePilot(PolicyPilot.for_aircraft(r.policy, r.ac), r.expert, beta, r.seed)
+        traj = r.fly(pilot)
+        hand_overs = int(np.count_nonzero(np.diff(traj.pilot, axis=1) == 1))
+        return traj, AllVisited().select(traj), {**r.info, "beta": beta, "hand_overs": hand_overs}
+
+
+@register_method
+class Dart(Method):
+    """DART: the expert with noise on its surfaces, labelled clean; every sample."""
+
+    name, summary = "dart", "DART (the noisy expert)"
+
+    def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
+        traj = r.fly(NoisyExpert(r.expert, r.cfg.dart_noise, r.seed))
+        info = {**r.info, "noise": r.cfg.dart_noise, "hand_overs": 0}
+        return traj, AllVisited().select(traj), info
+
+
+@register_method
+class LimitDart(Method):
+    """Limit-DAgger's and DART's flights from the same starts, one round (gated first)."""
+
+    name, needs_limit, summary = "limit+dart", True, "both in every round"
+
+    def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
+        gated, keep_g, info_g = LimitDagger().fly(r)
+        noisy, keep_n, info_n = Dart().fly(r.again())
+        info = {**info_n, **info_g, "runs_limit": gated.batch_size, "runs_dart": noisy.batch_size}
+        return join_trajectories(gated, noisy), np.concatenate([keep_g, keep_n]), info
+
+
+def round_setup(
+    cfg: DaggerConfig,
+    policy: PolicyCheckpoint,
+    ac: Aircraft,
+    trims: list[TrimPoint],
+    iteration: int,
+    expert_flight: Trajectory,
+    controller: Any = None,
+) -> RoundSetup:
+    """The :class:`RoundSetup` of round ``iteration``: its seed, the offset starts and the
+    turbulence the config asks for. The expert flies ``controller`` (a rate controller;
+    default the NDI expert on ``ac``)."""
+
+    def again() -> RoundSetup:
+        return round_setup(cfg, policy, ac, trims, iteration, expert_flight, controller)
+
+    expert = ExpertPilot(controller or NDIRateController(ac), SplitS())
+    seed = cfg.seed * 1000 + iteration
+    info: dict[str, Any] = {}
+    perturb, starts, reference = None, trims, expert_flight
+    if cfg.offsets:
+        starts, perturb = offset_starts(ac, trims, cfg.offsets, seed)
+        reference = None  # the guided reference needs none (checked by DaggerConfig)
+        info["offsets"] = cfg.offsets
+    wind = None
+    if cfg.round_disturbance != "none":
+        wind = parse_disturbances(cfg.round_disturbance, seed=seed)
+        info["disturbance"] = wind.describe()
+    return RoundSetup(cfg, policy, ac, starts, iteration, reference, expert, seed, perturb,
+                      wind, info, again)  # fmt: skip
+
+
 def fly_round(
     method: str,
     cfg: DaggerConfig,
@@ -385,59 +578,12 @@ def fly_round(
     expert_flight: Trajectory,
     controller: Any = None,
 ) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
-    """Fly one round of ``method``; the trajectory, the samples aggregated and what the
-    gate/mixture did. The expert flies ``controller`` (a rate controller; default the NDI
-    expert on ``ac``)."""
-    if method == "limit+dart":
-        gated, keep_g, info_g = fly_round("limit", cfg, policy, ac, trims, iteration,
-                                          expert_flight, controller)  # fmt: skip
-        noisy, keep_n, info_n = fly_round("dart", cfg, policy, ac, trims, iteration,
-                                          expert_flight, controller)  # fmt: skip
-        info = {**info_n, **info_g, "runs_limit": gated.batch_size, "runs_dart": noisy.batch_size}
-        return join_trajectories(gated, noisy), np.concatenate([keep_g, keep_n]), info
-    expert = ExpertPilot(controller or NDIRateController(ac), SplitS())
-    seed = cfg.seed * 1000 + iteration
-    info: dict[str, Any] = {}
-    perturb = None
-    if cfg.offsets:
-        trims, perturb = offset_starts(ac, trims, cfg.offsets, seed)
-        expert_flight = None  # the guided reference needs none (checked by DaggerConfig)
-        info["offsets"] = cfg.offsets
-    wind = None
-    if cfg.round_disturbance != "none":
-        wind = parse_disturbances(cfg.round_disturbance, seed=seed)
-        info["disturbance"] = wind.describe()
-    if method == "limit":
-        if cfg.limit_dps is None:
-            raise DaggerError("Limit-DAgger needs a critical limit: give limit_dps or a file")
-        pilot = GatedPilot(
-            PolicyPilot.for_aircraft(policy, ac),
-            expert,
-            cfg.limit_dps,
-            margin=cfg.margin,
-            hand_back=cfg.hand_back,
-            reference=cfg.reference,
-            expert_flight=expert_flight,
-            envelope=cfg.envelope() if cfg.envelope_guard else None,
-            recovery_limit_dps=cfg.recovery_limit_dps,
-        )
-        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
-        info["hand_overs"] = int(pilot.hand_overs.sum())
-        info["hand_overs_envelope"] = int(pilot.hand_overs_envelope.sum())
-        info["threshold_dps"] = pilot.threshold_dps
-    elif method == "dagger":
-        beta = cfg.beta(iteration)
-        pilot = MixturePilot(PolicyPilot.for_aircraft(policy, ac), expert, beta, seed)
-        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
-        info["beta"] = beta
-        info["hand_overs"] = int(np.count_nonzero(np.diff(traj.pilot, axis=1) == 1))
-    else:
-        pilot = NoisyExpert(expert, cfg.dart_noise, seed)
-        traj = rollout(ac, pilot, trims, maneuver="split-s", perturb=perturb, disturbance=wind)
-        info["noise"] = cfg.dart_noise
-        info["hand_overs"] = 0
-    args = {"lead_in_s": cfg.lead_in_s} if method == "limit" else {}
-    return traj, STRATEGIES[method](**args).select(traj), info
+    """Fly one round of ``method`` (a name of :data:`METHOD_CLASSES`); the trajectory, the
+    samples aggregated and what the method did."""
+    if method not in METHOD_CLASSES:
+        raise UnknownNameError("method", method, tuple(METHOD_CLASSES))
+    setup = round_setup(cfg, policy, ac, trims, iteration, expert_flight, controller)
+    return METHOD_CLASSES[method]().fly(setup)
 
 
 def offset_starts(
@@ -746,17 +892,21 @@ def total_labels(rows: list[dict[str, Any]]) -> list[int]:
 
 __all__ = [
     "METHODS",
+    "METHOD_CLASSES",
     "SELECTIONS",
     "AllVisited",
     "CriticalData",
     "DaggerConfig",
     "DaggerError",
     "DaggerResult",
+    "Method",
     "MixturePilot",
     "NoisyExpert",
+    "RoundSetup",
     "TrainingError",
     "closed_loop_score",
     "fly_round",
+    "register_method",
     "round_complete",
     "run_dagger",
     "total_labels",

@@ -27,6 +27,7 @@ import math
 import tomllib
 import types
 import typing
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
@@ -53,6 +54,22 @@ class ConfigError(PilotcloneError, ValueError):
     and what is valid."""
 
 
+class _RegisteredMethods(Sequence[str]):
+    """The DAgger methods' names, read from the loop's registry when asked (a method added
+    with :func:`pilotclone.learn.dagger.register_method` is a valid ``dagger.method``)."""
+
+    def _names(self) -> tuple[str, ...]:
+        from pilotclone.learn.dagger import METHOD_CLASSES
+
+        return tuple(METHOD_CLASSES)
+
+    def __getitem__(self, i):  # type: ignore[override]
+        return self._names()[i]
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+
 def option(
     default: Any,
     help: str,
@@ -61,7 +78,7 @@ def option(
     high: float | None = None,
     low_open: bool = False,
     high_open: bool = False,
-    choices: tuple[str, ...] | None = None,
+    choices: Sequence[str] | None = None,
 ) -> Any:
     """A configuration field: its default, a one-line description, and optionally its valid
     range ``[low, high]`` (``low_open``/``high_open`` exclude the bound) or valid names."""
@@ -150,9 +167,7 @@ class DaggerSection:
     """``pilotclone dagger``: the main DAgger loop
     (:class:`~pilotclone.learn.dagger.DaggerConfig`)."""
 
-    method: str = option(
-        "limit", "DAgger method", choices=("limit", "dagger", "dart", "limit+dart")
-    )
+    method: str = option("limit", "DAgger method", choices=_RegisteredMethods())
     iterations: int = option(3, "DAgger iterations", low=1, high=100)
     limit_dps: float = option(0.0, "gate limit, deg/s (0: the critical stage's)", low=0.0,
                               high=1000.0)  # fmt: skip
