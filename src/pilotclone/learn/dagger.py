@@ -208,8 +208,6 @@ class DaggerConfig:
             raise DaggerError("margin must be > 0, lead_in_s and dart_noise >= 0")
         if not 0.0 <= self.beta0 <= 1.0:
             raise DaggerError(f"beta0 must be in [0, 1], got {self.beta0}")
-        if not self.eval_grids:
-            raise DaggerError("eval_grids: give at least one grid to evaluate the pilot on")
         for what, g in [("train grid", self.train_grid)] + [("eval grid", e) for e in
                                                              self.eval_grids]:  # fmt: skip
             try:
