@@ -56,7 +56,10 @@ def _wind(gust: Array, b: int) -> Array:
 
 def air_data(speed_fps: Array, altitude_ft: Array) -> tuple[Array, Array]:
     """Mach number and dynamic pressure (lbf/ft^2) of Stevens & Lewis' subroutine ADC
-    (:func:`pilotclone.aircraft.f16.kernel.atmosphere`), arrays of the broadcast shape."""
+    (:func:`pilotclone.aircraft.f16.kernel.atmosphere`), arrays of the broadcast shape (two
+    floats for two Python floats: a per-frame check calls it so)."""
+    if type(speed_fps) is float and type(altitude_ft) is float:
+        return k.atmosphere(speed_fps, altitude_ft)
     vt, h = np.broadcast_arrays(np.asarray(speed_fps, float), np.asarray(altitude_ft, float))
     mach, qbar = np.empty(vt.size), np.empty(vt.size)
     k.atmosphere_batch(
