@@ -90,3 +90,24 @@ def test_unknown_aircraft_names_valid_ones() -> None:
         get_aircraft("f99")
     with pytest.raises(KeyError):
         get_aircraft("f99")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"turn_rate_rps": float("inf")}, "turn rate of inf deg/s: it must be a finite number"),
+        ({"pullup_rate_rps": float("nan")}, "pull-up rate of nan deg/s: it must be a finite"),
+        ({"gamma_rad": float("inf")}, "flight-path angle of inf deg: it must lie strictly"),
+        ({"gamma_rad": -np.pi / 2}, "flight-path angle of -90 deg: it must lie strictly between"),
+    ],
+)
+def test_a_flight_condition_without_steady_flight_is_named(kwargs, message) -> None:
+    """Found by the fuzz suite: an infinite turn rate reached the solver as a numpy warning."""
+    import warnings
+
+    from pilotclone.errors import TrimError
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(TrimError, match=message):
+            F16().trim(700.0, 10000.0, **kwargs)

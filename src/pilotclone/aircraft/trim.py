@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pilotclone.aircraft.base import N_STATES, Array
+from pilotclone.errors import TrimError
 
 G_FPS2 = 32.17  # Stevens & Lewis' gravity constant, as in the F-16 model data
 
@@ -92,6 +93,24 @@ def constrained_state(
     return x
 
 
+def check_flight_condition(gamma: Array, turn_rate: Array, pullup_rate: Array) -> None:
+    """:class:`~pilotclone.errors.TrimError` unless every flight-path angle (rad) lies strictly
+    within -90..90 deg and every turn and pull-up rate (rad/s) is finite."""
+    for name, v, unit in (("turn rate", turn_rate, "deg/s"), ("pull-up rate", pullup_rate,
+                                                             "deg/s")):  # fmt: skip
+        v = np.asarray(v, dtype=np.float64)
+        if not np.isfinite(v).all():
+            raise TrimError(f"cannot trim at a {name} of {np.degrees(v).ravel()[0]:g} {unit}: "
+                            "it must be a finite number")  # fmt: skip
+    g = np.asarray(gamma, dtype=np.float64)
+    bad = ~(np.abs(g) < np.pi / 2)
+    if bad.any():
+        raise TrimError(
+            f"cannot trim at a flight-path angle of {np.degrees(g[bad].ravel()[0]):g} deg: it "
+            "must lie strictly between -90 and 90 deg"
+        )
+
+
 def solve_trim(
     derivatives: Callable[[Array, Array], Array],
     engine_power: Callable[[Array], Array],
@@ -107,7 +126,10 @@ def solve_trim(
     max_iter: int = 100,
 ) -> TrimSolution:
     """Solve all N trim problems together. ``derivatives`` takes (M, 13), (M, 4) -> (M, 13);
-    ``engine_power`` maps throttle (M,) to the equilibrium engine state."""
+    ``engine_power`` maps throttle (M,) to the equilibrium engine state. A flight condition
+    that no steady flight has (a flight-path angle outside -90..90 deg, a non-finite turn or
+    pull-up rate) is a :class:`~pilotclone.errors.TrimError` naming it."""
+    check_flight_condition(gamma, turn_rate, pullup_rate)
     n = vt.shape[0]
     z = np.clip(np.array(z0, dtype=np.float64), bounds.low, bounds.high)
     lam = np.full(n, 1e-3)
