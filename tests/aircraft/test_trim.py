@@ -95,14 +95,16 @@ def test_unknown_aircraft_names_valid_ones() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"turn_rate_rps": float("inf")}, "turn rate of inf deg/s: it must be a finite number"),
-        ({"pullup_rate_rps": float("nan")}, "pull-up rate of nan deg/s: it must be a finite"),
+        ({"turn_rate_rps": float("inf")}, "turn rate of inf deg/s: valid -180..180 deg/s"),
+        ({"turn_rate_rps": 2.4e78}, "turn rate of 1.3751e\\+80 deg/s: valid -180..180"),
+        ({"pullup_rate_rps": float("nan")}, "pull-up rate of nan deg/s: valid -180..180 deg/s"),
         ({"gamma_rad": float("inf")}, "flight-path angle of inf deg: it must lie strictly"),
         ({"gamma_rad": -np.pi / 2}, "flight-path angle of -90 deg: it must lie strictly between"),
     ],
 )
 def test_a_flight_condition_without_steady_flight_is_named(kwargs, message) -> None:
-    """Found by the fuzz suite: an infinite turn rate reached the solver as a numpy warning."""
+    """Found by the fuzz suite: an infinite or huge turn rate reached the solver as a numpy
+    warning."""
     import warnings
 
     from pilotclone.errors import TrimError

@@ -17,6 +17,7 @@ perturbation at once.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -93,15 +94,24 @@ def constrained_state(
     return x
 
 
+#: The largest turn or pull-up rate a trim request may ask for (rad/s, 180 deg/s): no aircraft
+#: flies a steady turn near it (the F-16's sustained turn rate is about 20 deg/s), and beyond
+#: it the solver's residuals overflow instead of reporting that the point does not trim.
+MAX_TRIM_RATE_RPS = math.pi
+
+
 def check_flight_condition(gamma: Array, turn_rate: Array, pullup_rate: Array) -> None:
     """:class:`~pilotclone.errors.TrimError` unless every flight-path angle (rad) lies strictly
-    within -90..90 deg and every turn and pull-up rate (rad/s) is finite."""
-    for name, v, unit in (("turn rate", turn_rate, "deg/s"), ("pull-up rate", pullup_rate,
-                                                             "deg/s")):  # fmt: skip
+    within -90..90 deg and every turn and pull-up rate (rad/s) within
+    +-:data:`MAX_TRIM_RATE_RPS`."""
+    for name, v in (("turn rate", turn_rate), ("pull-up rate", pullup_rate)):
         v = np.asarray(v, dtype=np.float64)
-        if not np.isfinite(v).all():
-            raise TrimError(f"cannot trim at a {name} of {np.degrees(v).ravel()[0]:g} {unit}: "
-                            "it must be a finite number")  # fmt: skip
+        bad = ~(np.abs(v) <= MAX_TRIM_RATE_RPS)
+        if bad.any():
+            raise TrimError(
+                f"cannot trim at a {name} of {np.degrees(v[bad].ravel()[0]):g} deg/s: valid "
+                f"-{np.degrees(MAX_TRIM_RATE_RPS):g}..{np.degrees(MAX_TRIM_RATE_RPS):g} deg/s"
+            )
     g = np.asarray(gamma, dtype=np.float64)
     bad = ~(np.abs(g) < np.pi / 2)
     if bad.any():
