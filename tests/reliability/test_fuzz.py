@@ -193,8 +193,10 @@ def _argv(draw, paths: list[str]):
 def run_cli(argv: list[str]) -> tuple[int | str, str, str]:
     """(exit code or "over budget", stdout, stderr) of one command line, in this process."""
     out, err = io.StringIO(), io.StringIO()
+    fired = []
 
     def alarm(_sig, _frame):
+        fired.append(True)
         raise _OverBudget
 
     old = signal.signal(signal.SIGALRM, alarm)
@@ -207,6 +209,12 @@ def run_cli(argv: list[str]) -> tuple[int | str, str, str]:
                 code = "over budget"
             except SystemExit as e:  # a command may exit on its own
                 code = e.code if isinstance(e.code, int) else 1
+            except Exception:
+                # the alarm raised inside code that turned it into another error (the
+                # interpreter compiling, a C extension): the budget's doing, not the command's
+                if not fired:
+                    raise
+                code = "over budget"
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
