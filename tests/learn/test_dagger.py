@@ -323,11 +323,15 @@ def test_only_turbulence_may_blow_in_a_round() -> None:
 def test_the_pipeline_offers_the_loops_methods_and_round_turbulence() -> None:
     from dataclasses import fields
 
-    from pilotclone.learn.dagger import METHODS, ROUND_DISTURBANCES
+    from pilotclone.learn.dagger import METHOD_CLASSES, ROUND_DISTURBANCES
     from pilotclone.pipeline.config import DaggerSection
 
     choices = {f.name: f.metadata.get("choices") for f in fields(DaggerSection)}
-    assert tuple(choices["method"]) == METHODS
+    assert (
+        tuple(choices["method"])
+        == tuple(METHOD_CLASSES)
+        == ("limit", "dagger", "dart", "limit+dart")
+    )
     assert tuple(choices["turbulence"]) == ("none", *ROUND_DISTURBANCES)
 
 

@@ -83,8 +83,6 @@ from pilotclone.sim.rollout import SAMPLE_DT_S, SUBSTEPS, rollout
 from pilotclone.sim.trajectory import Trajectory
 from pilotclone.sim.turbulence import SEVERITIES
 
-#: the built-in methods (every registered one: :data:`METHOD_CLASSES`)
-METHODS = ("limit", "dagger", "dart", "limit+dart")
 #: what a round may be flown in: turbulence only. It blows on the true aircraft, which the
 #: learned pilot and the expert both see as it is, so the expert's label is its command at the
 #: visited state; sensor errors would label states the expert did not see, and a cg shift would
@@ -444,8 +442,6 @@ class Method:
     name: str = ""
     #: flies the gate: needs ``DaggerConfig.limit_dps`` (or a critical-error file)
     needs_limit: bool = False
-    #: what ``pilotclone dagger --help`` says of it
-    summary: str = ""
 
     def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
         """The round's trajectory, its aggregated samples (B, T) and what the method did."""
@@ -468,7 +464,7 @@ def register_method(cls: type[Method]) -> type[Method]:
 class LimitDagger(Method):
     """Limit-DAgger: the gated learned pilot; its critical data aggregated."""
 
-    name, needs_limit, summary = "limit", True, "Limit-DAgger (the gate)"
+    name, needs_limit = "limit", True
 
     def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
         cfg = r.cfg
@@ -499,7 +495,7 @@ class LimitDagger(Method):
 class ClassicDagger(Method):
     """Classic DAgger: the mixture of expert and learned pilot; every visited sample."""
 
-    name, summary = "dagger", "classic DAgger (the mixture)"
+    name = "dagger"
 
     def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
         beta = r.cfg.beta(r.iteration)
@@ -513,7 +509,7 @@ class ClassicDagger(Method):
 class Dart(Method):
     """DART: the expert with noise on its surfaces, labelled clean; every sample."""
 
-    name, summary = "dart", "DART (the noisy expert)"
+    name = "dart"
 
     def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
         traj = r.fly(NoisyExpert(r.expert, r.cfg.dart_noise, r.seed))
@@ -525,7 +521,7 @@ class Dart(Method):
 class LimitDart(Method):
     """Limit-DAgger's and DART's flights from the same starts, one round (gated first)."""
 
-    name, needs_limit, summary = "limit+dart", True, "both in every round"
+    name, needs_limit = "limit+dart", True
 
     def fly(self, r: RoundSetup) -> tuple[Trajectory, np.ndarray, dict[str, Any]]:
         gated, keep_g, info_g = LimitDagger().fly(r)
@@ -889,7 +885,6 @@ def total_labels(rows: list[dict[str, Any]]) -> list[int]:
 
 
 __all__ = [
-    "METHODS",
     "METHOD_CLASSES",
     "SELECTIONS",
     "AllVisited",
