@@ -71,3 +71,31 @@ def test_without_onnxruntime_auto_serves_torch_and_onnxruntime_is_an_error(
     assert said and "onnxruntime is not installed" in said[0] and "on torch" in said[0]
     with pytest.raises(ServerError, match="--backend onnxruntime needs onnx and onnxruntime"):
         load_served_policy(policy_file, "onnxruntime")
+
+
+def test_auto_serves_a_stepped_network_on_torch(tmp_path: Path) -> None:
+    """A network that runs one sample at a time (the tcn) is served on torch under auto,
+    saying why; the thesis network (the module's other tests) goes to onnxruntime."""
+    import torch
+
+    from pilotclone.data.features import feature_names
+    from pilotclone.data.windows import MinMaxScaler
+    from pilotclone.policy import PolicyConfig
+    from pilotclone.policy.checkpoint import save_checkpoint
+    from pilotclone.policy.model import build_model
+
+    torch.manual_seed(0)
+    cfg = PolicyConfig(network="tcn", feature_set="dcm20", hidden=8, pred_hidden=8)
+    names = feature_names("dcm20")
+    ckpt = PolicyCheckpoint(
+        cfg,
+        names,
+        MinMaxScaler(np.zeros(len(names)), np.ones(len(names))),
+        build_model(len(names), cfg).state_dict(),
+        aircraft="f16",
+    )
+    path = save_checkpoint(ckpt, tmp_path / "tcn.pt")
+    said: list[str] = []
+    served = load_served_policy(path, "auto", say=said.append)
+    assert isinstance(served, PolicyCheckpoint)
+    assert "serving" in said[-1] and "on torch" in said[-1] and "stepped" in said[-1]

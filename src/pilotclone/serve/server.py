@@ -158,9 +158,6 @@ def policy_spec(policy: Any, aircraft: Aircraft, *, threads: int | None = 1) -> 
 #: for a checkpoint when onnxruntime is installed and the export passes its parity check,
 #: else torch; an ``.onnx`` file always runs on onnxruntime.
 BACKENDS = ("auto", "torch", "onnxruntime")
-#: networks that ``auto`` serves on torch: stepped one sample at a time there (``TCNStream``),
-#: faster than onnxruntime's pass over the whole window each step (docs/networks.md)
-STEPPED_NETWORKS = ("tcn",)
 
 
 def _onnx_available() -> str | None:
@@ -186,8 +183,10 @@ def load_served_policy(
     :class:`~pilotclone.policy.onnx.OnnxPolicy` (onnxruntime) or a
     :class:`~pilotclone.policy.PolicyCheckpoint` (torch).
 
-    A checkpoint on ``onnxruntime`` (and on ``auto``, the default, unless its network is one
-    of :data:`STEPPED_NETWORKS`, served on torch) is exported at start to a
+    A checkpoint on ``onnxruntime`` (and on ``auto``, the default, unless its network runs one
+    sample at a time, ``stream``, as the ``tcn`` does: that is served on torch, where the
+    runtime steps it, faster than onnxruntime's pass over the whole window) is exported at
+    start to a
     temporary ONNX model by :func:`~pilotclone.policy.onnx.export_onnx`, which refuses an
     export whose commands differ from torch's by more than its
     :data:`~pilotclone.policy.onnx.PARITY_ATOL`. With ``auto``, a missing onnxruntime or a
@@ -231,7 +230,7 @@ def load_served_policy(
         check_policy_context(loaded, ac, allow_mismatch=allow_context_mismatch, where=path)
     if backend == "torch" or is_onnx:
         return loaded
-    if backend == "auto" and loaded.config.network in STEPPED_NETWORKS:
+    if backend == "auto" and hasattr(loaded.build(), "stream"):  # as PolicyPilot steps it
         say(f"serving {path} on torch: a {loaded.config.network} network is stepped one sample "
             "at a time there, faster than onnxruntime's pass over the whole window")  # fmt: skip
         return loaded
@@ -493,23 +492,21 @@ class PilotServer:
         newer STEP of the same session later in the batch gets an ERROR ``SUPERSEDED`` (not
         applied), every other datagram :meth:`handle`'s reply. Each reply gets its age and,
         past the deadline, the LATE flag."""
-        newest: dict[tuple[str, int, int], int] = {}
+        # each datagram's (session key, seq) when it is a STEP, and each session's newest seq
         steps = []
+        newest: dict[tuple[str, int, int], int] = {}
         for data, addr, _ in batch:
             k = step_of(data)
-            steps.append(k)
+            key = None if k is None else (str(addr[0]), int(addr[1]), k[0])
+            steps.append((key, k))
             if k is not None:
-                key = (str(addr[0]), int(addr[1]), k[0])
                 newest[key] = max(newest.get(key, k[1]), k[1])
-        for (data, addr, arrived), k in zip(batch, steps):
+        for (data, addr, arrived), (key, k) in zip(batch, steps):
             try:
-                if k is not None and k[1] < newest[(str(addr[0]), int(addr[1]), k[0])]:
+                if k is not None and k[1] < newest[key]:
                     self.stats.received += 1
                     reply: bytes | None = self._error(
-                        ErrorCode.SUPERSEDED,
-                        f"superseded by seq {newest[(str(addr[0]), int(addr[1]), k[0])]}",
-                        k[0],
-                        k[1],
+                        ErrorCode.SUPERSEDED, f"superseded by seq {newest[key]}", k[0], k[1]
                     )
                 else:
                     reply = self.handle(data, addr, arrived)
