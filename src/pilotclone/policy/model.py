@@ -310,9 +310,8 @@ class TCNStream:
         for k, d in enumerate(net.dense):
             self._dense_w[k, : d.in_channels, : d.out_channels] = mat(d)
             self._dense_b[k, : d.out_channels] = np32(d.bias)
-        last = widths[-1] if net.dense else c
-        self._head_w = np.zeros((p if net.dense else c, 4), dtype=np.float32)
-        self._head_w[:last] = mat(net.head)
+        self._head_w = np.zeros((p, 4), dtype=np.float32)  # PolicyConfig: one dense layer or more
+        self._head_w[: widths[-1]] = mat(net.head)
         self._head_b = np32(net.head.bias)
         lens = np.array(net.dilations, dtype=np.int64)
         self._lens, self._offs = lens, np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)

@@ -50,7 +50,7 @@ def tcn_step(
         h += np.dot(y, mix[k])
         h += b_mix[k]
     p = head_w.shape[0]
-    if dense_w.shape[0] and p > c:
+    if p > c:  # the dense layers wider than the channels
         hp = np.zeros((h.shape[0], p), dtype=h.dtype)
         hp[:, :c] = h
         h = hp
