@@ -3,15 +3,12 @@
 import os
 
 # Both torch and the physics kernels (numba, parallel over a batch of 64 aircraft or more) run
-# OpenMP thread pools. With the default active wait, the workers of one pool spin on the cores
-# the other needs after each of its parallel regions: a closed-loop flight of a learned pilot
-# over 72 aircraft then took 7x longer on 2 cores (docs/networks.md, "Thread pools"). Passive
-# waiting costs torch's training nothing measurable. Only effective before torch and numba
-# start their runtimes (the console script imports this first); a value set by the user stays.
+# OpenMP thread pools: with the default active wait, the idle workers of one spin on the cores
+# the other needs. numpy's OpenBLAS threads the learned pilot's small matrix products, where a
+# second thread costs more than it saves. docs/networks.md ("Thread pools") has the
+# measurements. Only effective before numpy, torch and numba load their runtimes (the console
+# script imports this first); a value the user set stays.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-# numpy's OpenBLAS threads the learned pilot's small matrix products (a batch of up to a few
-# hundred aircraft by 64-128 channels), where waking a second thread costs more than it
-# saves; with torch training on the other core it made the same flight 3-4x slower.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from pilotclone.errors import PilotcloneError

@@ -94,8 +94,8 @@ def constrained_state(
     return x
 
 
-#: The largest turn or pull-up rate a trim request may ask for (rad/s, 180 deg/s): no aircraft
-#: flies a steady turn near it (the F-16's sustained turn rate is about 20 deg/s), and beyond
+#: The largest turn or pull-up rate a trim request may ask for (rad/s, 180 deg/s): a bound on
+#: the request, not an aircraft's limit (a point asking near it simply does not trim); beyond
 #: it the solver's residuals overflow instead of reporting that the point does not trim.
 MAX_TRIM_RATE_RPS = math.pi
 
